@@ -1,0 +1,78 @@
+# hgdo: float32 HGDO + SMC + mixer core for the Crazyflie 2.1.
+#
+# Host build (default): shared + static library, C unit tests (ctest), optional sanitizers.
+# Cortex-M4 build: configure with -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake; builds the
+# core objects with the firmware's flags and a check that no double-precision helper is used.
+cmake_minimum_required(VERSION 3.20)
+project(hgdo VERSION 0.1.0 LANGUAGES C)
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CROSSCOMPILING)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(HGDO_SANITIZE "Build the host library and tests with AddressSanitizer + UBSan" OFF)
+
+set(HGDO_CORE_SOURCES
+  csrc/hgdo_controller.c
+  csrc/hgdo_observer.c
+  csrc/hgdo_smc.c
+  csrc/hgdo_mixer.c)
+
+# Warnings are errors; -ffp-contract=off on host and target so a*b+c rounds the same way on
+# both (the target would otherwise fuse it into a VFMA).
+set(HGDO_WARNINGS -Wall -Wextra -Werror -Wdouble-promotion -Wfloat-conversion -Wshadow
+  -Wstrict-prototypes -Wmissing-prototypes -Wundef)
+set(HGDO_FP_FLAGS -ffp-contract=off -fno-math-errno)
+
+if(CMAKE_CROSSCOMPILING)
+  # ---- Cortex-M4 (STM32F405) with the firmware's flags (CRAZYFLIE.md, "Build flags") ----
+  find_package(Python3 REQUIRED COMPONENTS Interpreter)
+  add_library(hgdo_m4 STATIC ${HGDO_CORE_SOURCES})
+  target_include_directories(hgdo_m4 PUBLIC csrc)
+  target_compile_options(hgdo_m4 PRIVATE ${HGDO_M4_FLAGS} ${HGDO_WARNINGS} ${HGDO_FP_FLAGS}
+    -fno-strict-aliasing -fstack-usage -ffunction-sections -fdata-sections)
+  target_compile_definitions(hgdo_m4 PRIVATE CRAZYFLIE_FW)
+  set_target_properties(hgdo_m4 PROPERTIES C_STANDARD 11 C_EXTENSIONS ON) # -std=gnu11
+  add_custom_target(check_m4 ALL
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/tools/check_target_object.py
+            --nm ${CMAKE_NM} --size ${HGDO_SIZE_TOOL} --stack-dir ${CMAKE_BINARY_DIR}
+            $<TARGET_FILE:hgdo_m4>
+    DEPENDS hgdo_m4
+    COMMENT "Checking the Cortex-M4 core for double-precision helpers"
+    VERBATIM)
+  return()
+endif()
+
+# ---- host ----
+if(HGDO_SANITIZE)
+  set(HGDO_SAN_FLAGS -fsanitize=address,undefined -fno-sanitize-recover=all
+    -fno-omit-frame-pointer)
+else()
+  set(HGDO_SAN_FLAGS)
+endif()
+
+add_library(hgdo_objects OBJECT ${HGDO_CORE_SOURCES})
+target_include_directories(hgdo_objects PUBLIC csrc)
+target_compile_options(hgdo_objects PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS} ${HGDO_SAN_FLAGS})
+set_target_properties(hgdo_objects PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_library(hgdo SHARED $<TARGET_OBJECTS:hgdo_objects>)
+add_library(hgdo_static STATIC $<TARGET_OBJECTS:hgdo_objects>)
+foreach(lib hgdo hgdo_static)
+  target_include_directories(${lib} PUBLIC csrc)
+  target_link_libraries(${lib} PUBLIC m)
+  target_link_options(${lib} PUBLIC ${HGDO_SAN_FLAGS})
+endforeach()
+
+enable_testing()
+file(GLOB HGDO_C_TESTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/c/test_*.c)
+foreach(test_src ${HGDO_C_TESTS})
+  get_filename_component(test_name ${test_src} NAME_WE)
+  add_executable(${test_name} ${test_src})
+  target_compile_options(${test_name} PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS} ${HGDO_SAN_FLAGS})
+  target_link_libraries(${test_name} PRIVATE hgdo_static)
+  add_test(NAME ${test_name} COMMAND ${test_name})
+endforeach()

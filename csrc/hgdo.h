@@ -1,0 +1,363 @@
+/*
+ * hgdo.h - public interface of the hgdo flight-control core.
+ *
+ * High-gain disturbance observer (HGDO) + sliding mode control (SMC) + motor mixer for a
+ * Crazyflie-class quadrotor, after Izadi & Faieghi, "High-Gain Disturbance Observer for Robust
+ * Trajectory Tracking of Quadrotors". The equations follow design/SPEC.md, which resolves the
+ * paper's errata (gain signs, the b(eta) y-row, the mixer, the discretisation).
+ *
+ * This header is the single source of truth for C callers, the firmware adapter and the Python
+ * bindings (cffi reads the block between the HGDO_CDEF markers). Rules for that block: plain
+ * typedefs, fixed-width integers and float, no enum-typed fields (enums are 1 byte on the
+ * Cortex-M4 build and 4 on x86-64), constants as enumerators.
+ *
+ * Units are SI throughout: m, m/s, rad, rad/s, N, N m, s. World frame z up, body x forward,
+ * y left, z up. eta = [phi, theta, psi] = ZYX Euler roll, pitch, yaw.
+ *
+ * Memory: the caller owns every struct; the core has no heap and no mutable statics, so any
+ * number of independent controllers can run side by side.
+ */
+#ifndef HGDO_H
+#define HGDO_H
+
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* HGDO_CDEF_BEGIN */
+
+/* Layout version: bump whenever a public struct changes (checked by the bindings). */
+enum { HGDO_LAYOUT_VERSION = 1 };
+
+/** Status codes returned by every function (0 = success, negative = error). */
+enum {
+    HGDO_OK = 0,
+    HGDO_ERR_NULL = -1,          /**< a required pointer was NULL */
+    HGDO_ERR_PARAM = -2,         /**< a parameter is invalid; hgdo_params_check names it */
+    HGDO_ERR_INPUT = -3,         /**< NaN/Inf in the measurement or setpoint, or bad mode */
+    HGDO_ERR_OUTPUT = -4,        /**< the computed command was not finite (held / zeroed) */
+    HGDO_ERR_DT = -5             /**< a step or rate gave dt <= 0 or a non-finite dt */
+};
+
+/** Disturbance estimator used by both loops (params.observer). */
+enum {
+    HGDO_OBSERVER_OFF = 0,       /**< SMC only: dhat = 0 (the paper's "SMC" baseline) */
+    HGDO_OBSERVER_HGDO = 1       /**< high-gain disturbance observer, SPEC 3 */
+};
+
+/** Observer discretisation (params.discretisation). */
+enum {
+    HGDO_DISC_EXACT = 0,         /**< a = exp(-dt/eps), unit DC gain (default) */
+    HGDO_DISC_EULER = 1          /**< forward Euler, for comparison; unstable for dt/eps >= 2 */
+};
+
+/** Motor mixer (params.mixer). */
+enum {
+    HGDO_MIXER_X = 0,            /**< Crazyflie X, firmware motor order, prioritised desaturation */
+    HGDO_MIXER_PLUS_PAPER = 1    /**< the paper's "+" mixer, signs corrected (SPEC 5), clip only */
+};
+
+/** Setpoint modes (setpoint.mode). */
+enum {
+    HGDO_MODE_OFF = 0,           /**< null setpoint: zero thrust, reset of all integrating state */
+    HGDO_MODE_POSITION = 1,      /**< track position/velocity/acceleration + yaw (full cascade) */
+    HGDO_MODE_ATTITUDE = 2       /**< track attitude with a given collective thrust (inner loop) */
+};
+
+/** Bits of hgdo_output_t.event_flags. */
+enum {
+    HGDO_FLAG_OUTER_RAN = 1,       /**< the position loop ran on this tick */
+    HGDO_FLAG_INNER_RAN = 2,       /**< the attitude loop and mixer ran on this tick */
+    HGDO_FLAG_UZ_FLOOR = 4,        /**< u_z was raised to uz_min */
+    HGDO_FLAG_TILT_LIMIT = 8,      /**< the horizontal command was scaled into the tilt cone */
+    HGDO_FLAG_THRUST_LIMIT = 16,   /**< the collective thrust command was clamped */
+    HGDO_FLAG_RP_DESAT = 32,       /**< mixer scaled roll/pitch torque down */
+    HGDO_FLAG_YAW_DESAT = 64,      /**< mixer scaled yaw torque down */
+    HGDO_FLAG_THRUST_DESAT = 128,  /**< mixer moved collective thrust to fit the motors */
+    HGDO_FLAG_HOLD = 256,          /**< output is the last valid one (bad input / output) */
+    HGDO_FLAG_CUT = 512,           /**< motors are zero because of a fault or the OFF mode */
+    HGDO_FLAG_DHAT_CLAMP = 1024    /**< a disturbance estimate was clamped before the law */
+};
+
+/**
+ * Tunable parameters. Set with hgdo_init()/hgdo_set_params(), which validate every field and
+ * derive the discrete coefficients once. Arrays of 3 are per axis: x, y, z for the position
+ * loop (index 1), phi, theta, psi for the attitude loop (index 2).
+ */
+typedef struct {
+    /* vehicle model used by the controller */
+    float mass_kg;                /**< m [kg] */
+    float inertia_kgm2[3];        /**< J = diag(Jx, Jy, Jz) [kg m^2] */
+    float gravity_mps2;           /**< g [m/s^2] */
+    float arm_length_m;           /**< centre to motor, X mixer: a = arm_length/sqrt(2) [m] */
+    float thrust_to_torque_m;     /**< kappa: yaw torque per newton of rotor thrust [m] */
+    float motor_thrust_max_n;     /**< maximum thrust of one motor (normalised force 1) [N] */
+    float thrust_min_n;           /**< lower clamp of the collective thrust command [N] */
+    float thrust_max_n;           /**< upper clamp of the collective thrust command [N] */
+    float plus_thrust_coeff;      /**< kT of the "+" mixer [N s^2] */
+    float plus_torque_coeff;      /**< kQ of the "+" mixer [N m s^2] */
+    float plus_arm_m;             /**< l of the "+" mixer (the paper's 92 mm) [m] */
+    /* sliding mode control, eq:s and eq:u; all gains positive (SPEC 1) */
+    float lambda1[3];             /**< sliding-surface slope, position [1/s] */
+    float k1[3];                  /**< switching gain, position [m/s^2] */
+    float gain_l1[3];             /**< L1 (diagonal), position [1/s] */
+    float mu1[3];                 /**< boundary layer of sat(s/mu), position [m/s] */
+    float lambda2[3];             /**< sliding-surface slope, attitude [1/s] */
+    float k2[3];                  /**< switching gain, attitude [rad/s^2] */
+    float gain_l2[3];             /**< L2 (diagonal), attitude [1/s] */
+    float mu2[3];                 /**< boundary layer of sat(s/mu), attitude [rad/s] */
+    /* outer-loop output shaping, SPEC 4 */
+    float uz_min_mps2;            /**< floor of u_z (0.3 g): never command inverted flight [m/s^2] */
+    float tilt_max_rad;           /**< tilt cone half angle, (0, pi/2) [rad] */
+    float ref_wn_radps;           /**< natural frequency of the attitude reference filter [rad/s] */
+    /* observer, SPEC 3 */
+    float eps1;                   /**< HGDO time constant, position loop [s] */
+    float eps2;                   /**< HGDO time constant, attitude loop [s] */
+    float dhat1_limit_mps2;       /**< clamp of |dhat1| used by the law; 0 = no clamp [m/s^2] */
+    float dhat2_limit_radps2;     /**< clamp of |dhat2| used by the law; 0 = no clamp [rad/s^2] */
+    float motor_tau_s;            /**< first-order motor model on the applied input; 0 = off [s] */
+    int32_t observer;             /**< HGDO_OBSERVER_* */
+    int32_t discretisation;       /**< HGDO_DISC_* */
+    int32_t mixer;                /**< HGDO_MIXER_* */
+    /* scheduling on the caller's tick counter */
+    int32_t tick_rate_hz;         /**< rate at which hgdo_step is called (1000 on the firmware) */
+    int32_t outer_rate_hz;        /**< position loop rate; must divide tick_rate_hz (100) */
+    int32_t inner_rate_hz;        /**< attitude loop + mixer rate; divides tick_rate_hz (500) */
+    int32_t fault_hold_ticks;     /**< ticks the last valid output is held on bad input, then cut */
+} hgdo_params_t;
+
+/** Measured state, refreshed by the caller before every hgdo_step. */
+typedef struct {
+    float position_m[3];          /**< x1, world [m] */
+    float velocity_mps[3];        /**< x2, world [m/s] */
+    float eta_rad[3];             /**< x3 = [phi, theta, psi] [rad] */
+    float gyro_radps[3];          /**< body angular rate omega [rad/s]; x4 = H(eta) omega */
+} hgdo_measurement_t;
+
+/** What to track. Fields not used by the mode are ignored (but must still be finite). */
+typedef struct {
+    int32_t mode;                 /**< HGDO_MODE_* */
+    float position_m[3];          /**< x1d [m] (POSITION) */
+    float velocity_mps[3];        /**< x1d' feed-forward [m/s] (POSITION) */
+    float acceleration_mps2[3];   /**< x1d'' feed-forward [m/s^2] (POSITION) */
+    float yaw_rad;                /**< psi_d [rad] (POSITION) */
+    float eta_rad[3];             /**< [phi_d, theta_d, psi_d] [rad] (ATTITUDE) */
+    float thrust_n;               /**< collective thrust [N] (ATTITUDE) */
+} hgdo_setpoint_t;
+
+/**
+ * What hgdo_step wrote. On ticks where a loop does not run, its fields keep their previous
+ * values (the caller owns the struct and should zero it once before the first step); motor
+ * commands are always valid, finite and in [0, 1].
+ */
+typedef struct {
+    float motor[4];               /**< normalised force per motor F_i/motor_thrust_max, M1..M4 */
+    float thrust_n;               /**< collective thrust applied by the mixer [N] */
+    float torque_nm[3];           /**< body torque applied by the mixer [N m] */
+    float thrust_cmd_n;           /**< collective thrust asked of the mixer [N] */
+    float torque_cmd_nm[3];       /**< body torque asked of the mixer, tau = J u2 [N m] */
+    float dhat1_mps2[3];          /**< observer estimate of d1 (before the law's clamp) [m/s^2] */
+    float dhat2_radps2[3];        /**< observer estimate of d2 (before the law's clamp) [rad/s^2] */
+    float s1[3];                  /**< position sliding variable [m/s] */
+    float s2[3];                  /**< attitude sliding variable [rad/s] */
+    float u1_mps2[3];             /**< position-loop acceleration command after floor/cone */
+    float eta_cmd_rad[3];         /**< raw angle command [phi_d, theta_d, psi_d] [rad] */
+    float eta_ref_rad[3];         /**< reference filter output x3d [rad] */
+    float eta_ref_dot_radps[3];   /**< x3d' [rad/s] */
+    float eta_ref_ddot_radps2[3]; /**< x3d'' [rad/s^2] */
+    float eta_dot_radps[3];       /**< x4 = H(eta) omega [rad/s] */
+    int32_t status;               /**< HGDO_OK or the HGDO_ERR_* of this tick */
+    uint32_t event_flags;         /**< HGDO_FLAG_* bits of this tick */
+} hgdo_output_t;
+
+/** Discrete first-order observer coefficients: dhat+ = a dhat + b w + c (x+ - x). */
+typedef struct {
+    float a;                      /**< pole: exp(-dt/eps) (exact) or 1 - dt/eps (Euler) */
+    float b;                      /**< input gain 1 - a, computed as -expm1(-dt/eps) */
+    float c;                      /**< rate-increment gain (1 - a)/dt [1/s] */
+} hgdo_observer_coef_t;
+
+/** State of one three-axis observer. */
+typedef struct {
+    float dhat[3];                /**< current estimate [m/s^2] or [rad/s^2] */
+    float x_prev[3];              /**< rate state x at the previous update */
+    int32_t initialised;          /**< 0 until the first sample (consistent start, dhat = 0) */
+} hgdo_observer_t;
+
+/** Critically damped second-order reference filter per axis (SPEC 4), stepped exactly. */
+typedef struct {
+    float phi11, phi12, phi21, phi22; /**< exp(-wn dt) [[1 + wn dt, dt], [-wn^2 dt, 1 - wn dt]] */
+    float wn;                     /**< natural frequency [rad/s] */
+    float wn_sq;                  /**< wn^2 [1/s^2] */
+} hgdo_ref_coef_t;
+
+typedef struct {
+    float value[3];               /**< r_f [rad] (yaw kept wrapped to [-pi, pi]) */
+    float rate[3];                /**< r_f' [rad/s] */
+    int32_t initialised;          /**< 0 until the first sample (starts at the command) */
+} hgdo_ref_filter_t;
+
+/** Quantities derived from the parameters once, in hgdo_set_params. */
+typedef struct {
+    hgdo_observer_coef_t obs1;    /**< position observer at the outer dt */
+    hgdo_observer_coef_t obs2;    /**< attitude observer at the inner dt */
+    hgdo_ref_coef_t ref;          /**< reference filter at the inner dt */
+    float inv_mass;               /**< 1/m [1/kg] */
+    float inv_inertia[3];         /**< 1/J [1/(kg m^2)] */
+    float f2_coef[3];             /**< (Jy-Jz)/Jx, (Jz-Jx)/Jy, (Jx-Jy)/Jz */
+    float inv_mu1[3];             /**< 1/mu1 */
+    float inv_mu2[3];             /**< 1/mu2 */
+    float tan_tilt_max;           /**< tan(tilt_max) */
+    float mix_arm;                /**< a = arm_length/sqrt(2) [m] */
+    float inv_4arm;               /**< 1/(4a) [1/m] */
+    float inv_4kappa;             /**< 1/(4 kappa) [1/m] */
+    float lag_end;                /**< motor model: exp(-dt_inner/tau), 0 if tau = 0 */
+    float lag_mean;               /**< motor model: interval mean weight tau/dt (1 - lag_end) */
+    float inv_outer_samples;      /**< 1/(inner ticks per outer interval) */
+    int32_t ticks_per_outer;      /**< tick_rate/outer_rate */
+    int32_t ticks_per_inner;      /**< tick_rate/inner_rate */
+} hgdo_derived_t;
+
+/** One controller instance: parameters, derived coefficients and all mutable state. */
+typedef struct {
+    hgdo_params_t params;
+    hgdo_derived_t derived;
+    hgdo_observer_t obs1;         /**< translational HGDO on x2 */
+    hgdo_observer_t obs2;         /**< rotational HGDO on x4 */
+    hgdo_ref_filter_t ref;        /**< attitude reference filter */
+    float thrust_cmd_n;           /**< collective thrust command held between outer ticks [N] */
+    float eta_cmd_rad[3];         /**< angle command held between outer ticks [rad] */
+    int32_t have_outer_cmd;       /**< 0 until the outer loop produced a command */
+    float applied_thrust_n;       /**< mixer-applied thrust of the last inner tick [N] */
+    float applied_torque_nm[3];   /**< mixer-applied torque of the last inner tick [N m] */
+    float model_thrust_n;         /**< motor-model state of the applied thrust [N] */
+    float model_torque_nm[3];     /**< motor-model state of the applied torque [N m] */
+    float accel_sum_mps2[3];      /**< sum over inner ticks of b(eta) T/m since the outer tick */
+    int32_t accel_count;          /**< inner ticks summed into accel_sum_mps2 */
+    float last_motor[4];          /**< last valid motor command */
+    int32_t fault_ticks;          /**< consecutive ticks with bad input or output */
+} hgdo_controller_t;
+
+/** Fill p with a preset: 0 = "paper" (SPEC 7, Table 1), 1 = "crazyflie" (firmware constants). */
+enum { HGDO_PRESET_PAPER = 0, HGDO_PRESET_CRAZYFLIE = 1 };
+int32_t hgdo_params_preset(hgdo_params_t *p, int32_t preset);
+
+/**
+ * Validate p. Returns HGDO_OK or HGDO_ERR_PARAM; on error, if message is not NULL, writes
+ * (NUL-terminated, truncated to message_size) the offending field and why, e.g.
+ * "eps1: must be finite and > 0".
+ */
+int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t message_size);
+
+/** Validate p, copy it into c, derive coefficients and reset all state. */
+int32_t hgdo_init(hgdo_controller_t *c, const hgdo_params_t *p);
+
+/**
+ * Replace the parameters of a running controller. Observer estimates, filter states and held
+ * commands are kept (so a gain change in flight is bumpless); on error nothing changes.
+ */
+int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p);
+
+/** Reset every integrating state to its start value (as after hgdo_init). */
+void hgdo_reset(hgdo_controller_t *c);
+
+/**
+ * One tick of the caller's tick_rate_hz clock. tick is the caller's tick counter (the
+ * firmware's stabilizerStep). Per tick, in this order (SPEC 6):
+ *  - input check: any non-finite field or an unknown mode -> status HGDO_ERR_INPUT, the
+ *    observers and filters are left untouched, the last valid motor command is held for
+ *    fault_hold_ticks ticks and then cut to zero;
+ *  - mode OFF -> zero motors, hgdo_reset;
+ *  - outer tick (tick % ticks_per_outer == 0, POSITION mode): HGDO1 update with the applied
+ *    acceleration b(eta) T_app/m averaged over the inner ticks since the last outer tick,
+ *    SMC1, u_z floor, tilt cone, angle extraction, thrust;
+ *  - inner tick (tick % ticks_per_inner == 0): x4 = H(eta) omega, HGDO2 update with the torque
+ *    applied on the last inner tick, reference filter, SMC2, tau = J u2, mixer, remember the
+ *    applied thrust/torque.
+ * Skipped ticks leave out unchanged except status and event_flags. Returns out->status.
+ */
+int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
+                  uint32_t tick, hgdo_output_t *out);
+
+/**
+ * Run n consecutive ticks, tick[i] = first_tick + i, on arrays of inputs; outputs[i] is the
+ * output struct after tick i. outputs[0] must hold the output before the batch (zeros for a
+ * fresh controller): ticks that skip a loop carry the previous values forward, as hgdo_step
+ * does. Returns the number of ticks whose status was not HGDO_OK, or -1 for a NULL pointer.
+ */
+int32_t hgdo_run_batch(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                       const hgdo_setpoint_t *sp, uint32_t first_tick, uint32_t n,
+                       hgdo_output_t *outputs);
+
+/* ---- module-level API (used by the composite step; exposed for tests and benchmarks) ---- */
+
+/** Coefficients of one observer; HGDO_ERR_DT if dt <= 0, HGDO_ERR_PARAM if eps <= 0. */
+int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, float eps_s, float dt_s, int32_t method);
+
+/** Reset to "no sample yet". */
+void hgdo_observer_reset(hgdo_observer_t *o);
+
+/**
+ * Feed sample x (rate state now) and w (known model part, held over the interval that ends
+ * now). The first call only stores x (dhat stays 0: consistent start). eq:gamma/eq:gammaDot in
+ * the incremental form of SPEC 3: dhat+ = a dhat + b w + c (x - x_prev).
+ */
+void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
+                          const float w[3]);
+
+/** Reference filter coefficients; HGDO_ERR_DT if dt <= 0, HGDO_ERR_PARAM if wn <= 0. */
+int32_t hgdo_ref_coef(hgdo_ref_coef_t *k, float wn_radps, float dt_s);
+
+/** Step the filter one interval towards cmd; writes r_f, r_f', r_f''. Index 2 is wrapped. */
+void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float cmd[3],
+                   float value[3], float rate[3], float accel[3]);
+
+/**
+ * X mixer with prioritised desaturation (SPEC 5): keeps every motor in [0, fmax]; gives up
+ * roll/pitch authority only when it alone cannot fit, then yaw, then moves the collective.
+ * Writes normalised motor commands and the applied thrust/torque; returns HGDO_FLAG_*_DESAT.
+ */
+uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torque_nm[3],
+                    float motor[4], float *thrust_applied_n, float torque_applied_nm[3]);
+
+/** The paper's "+" mixer (corrected signs), motors clipped to [0, fmax]. */
+uint32_t hgdo_mix_plus(const hgdo_controller_t *c, float thrust_n, const float torque_nm[3],
+                       float motor[4], float *thrust_applied_n, float torque_applied_nm[3]);
+
+/**
+ * Position loop alone (SPEC 4, eq:s, eq:u, eq:u3): from the measurement, the setpoint and the
+ * estimate the law uses, writes out->s1, u1_mps2, eta_cmd_rad, thrust_cmd_n. Returns flags.
+ */
+uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t *m,
+                           const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
+                           hgdo_output_t *out);
+
+/**
+ * Attitude loop alone (eq:s, eq:u): from eta, x4 = eta', the filtered reference and the
+ * estimate the law uses, writes out->s2 and torque_cmd_nm = J u2.
+ */
+void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],
+                       const float eta_dot_radps[3], const float ref_rad[3],
+                       const float ref_dot_radps[3], const float ref_ddot_radps2[3],
+                       const float dhat2_radps2[3], hgdo_output_t *out);
+
+/** x4 = H(eta) omega (eq:H); cos(theta) is kept away from 0 so the result stays finite. */
+void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3]);
+
+/** sizeof of the public structs as compiled into the library, for the bindings' check. */
+enum {
+    HGDO_STRUCT_PARAMS = 0, HGDO_STRUCT_MEASUREMENT = 1, HGDO_STRUCT_SETPOINT = 2,
+    HGDO_STRUCT_OUTPUT = 3, HGDO_STRUCT_CONTROLLER = 4
+};
+uint32_t hgdo_struct_size(int32_t which);
+int32_t hgdo_layout_version(void);
+
+/* HGDO_CDEF_END */
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* HGDO_H */

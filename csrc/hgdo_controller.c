@@ -1,0 +1,592 @@
+/*
+ * hgdo_controller.c - parameter presets and validation, and the composite per-tick step that
+ * schedules HGDO1 + SMC1 (outer) and HGDO2 + reference filter + SMC2 + mixer (inner) in the
+ * fixed order of SPEC 6.
+ */
+#include <stddef.h>
+
+#include "hgdo_internal.h"
+
+/* Magnitudes beyond these are treated as corrupt input, like NaN: no valid flight state has
+   them, and keeping every value in range keeps every product finite in float32. */
+#define HGDO_LIMIT_POSITION_M 1.0e4f
+#define HGDO_LIMIT_VELOCITY_MPS 1.0e3f
+#define HGDO_LIMIT_ACCEL_MPS2 1.0e4f
+#define HGDO_LIMIT_ANGLE_RAD 100.0f
+#define HGDO_LIMIT_RATE_RADPS 1.0e3f
+#define HGDO_LIMIT_THRUST_N 1.0e3f
+
+static void hgdo_fill3(float v[3], float x, float y, float z)
+{
+    v[0] = x;
+    v[1] = y;
+    v[2] = z;
+}
+
+int32_t hgdo_params_preset(hgdo_params_t *p, int32_t preset)
+{
+    if (p == 0) {
+        return HGDO_ERR_NULL;
+    }
+    if (preset != HGDO_PRESET_PAPER && preset != HGDO_PRESET_CRAZYFLIE) {
+        return HGDO_ERR_PARAM;
+    }
+    /* Shared: the Crazyflie 2.1 airframe and firmware limits (platform_defaults_cf2.h). */
+    p->gravity_mps2 = 9.81f;
+    p->arm_length_m = 0.046f;
+    p->thrust_to_torque_m = 0.0069929f;
+    p->motor_thrust_max_n = 0.12f;
+    p->thrust_min_n = 0.0f;
+    p->thrust_max_n = 0.48f;
+    p->plus_thrust_coeff = 2.88e-8f;
+    p->plus_torque_coeff = 7.24e-10f;
+    p->plus_arm_m = 0.092f;
+    p->uz_min_mps2 = 0.3f * 9.81f;
+    p->tilt_max_rad = 30.0f * (HGDO_PI_F / 180.0f);
+    p->ref_wn_radps = 40.0f;
+    p->observer = HGDO_OBSERVER_HGDO;
+    p->discretisation = HGDO_DISC_EXACT;
+    p->mixer = HGDO_MIXER_X;
+    p->tick_rate_hz = 1000;
+    p->outer_rate_hz = 100;
+    p->inner_rate_hz = 500;
+    p->fault_hold_ticks = 50;
+    if (preset == HGDO_PRESET_PAPER) {
+        /* Table 1 with the signs resolved (SPEC 7); mu is not given in the paper: 1. */
+        p->mass_kg = 0.028f;
+        hgdo_fill3(p->inertia_kgm2, 1.4e-5f, 1.4e-5f, 2.17e-5f);
+        hgdo_fill3(p->lambda1, 0.3580f, 0.5058f, 0.3405f);
+        hgdo_fill3(p->k1, 5.2608f, 5.0176f, 5.4351f);
+        hgdo_fill3(p->gain_l1, 2.6304f, 2.5088f, 2.7176f);
+        hgdo_fill3(p->mu1, 1.0f, 1.0f, 1.0f);
+        hgdo_fill3(p->lambda2, 0.3580f, 0.5058f, 0.3405f);
+        hgdo_fill3(p->k2, 8.0568f, 13.6547f, 1.8914f);
+        hgdo_fill3(p->gain_l2, 4.0284f, 6.8274f, 0.9457f);
+        hgdo_fill3(p->mu2, 1.0f, 1.0f, 1.0f);
+        p->eps1 = 0.01f;
+        p->eps2 = 0.01f;
+        p->dhat1_limit_mps2 = 0.0f;
+        p->dhat2_limit_radps2 = 0.0f;
+        p->motor_tau_s = 0.0f;
+    } else {
+        /* Firmware constants, Foerster 2015 inertia; gains tuned by the project on the
+           reference plant with motor lag (README, "crazyflie preset"). */
+        p->mass_kg = 0.029f;
+        hgdo_fill3(p->inertia_kgm2, 16.571710e-6f, 16.655602e-6f, 29.261652e-6f);
+        hgdo_fill3(p->lambda1, 1.5f, 1.5f, 1.5f);
+        hgdo_fill3(p->k1, 0.5f, 0.5f, 0.5f);
+        hgdo_fill3(p->gain_l1, 2.0f, 2.0f, 2.5f);
+        hgdo_fill3(p->mu1, 0.5f, 0.5f, 0.5f);
+        hgdo_fill3(p->lambda2, 6.0f, 6.0f, 4.0f);
+        hgdo_fill3(p->k2, 10.0f, 10.0f, 5.0f);
+        hgdo_fill3(p->gain_l2, 12.0f, 12.0f, 6.0f);
+        hgdo_fill3(p->mu2, 1.0f, 1.0f, 1.0f);
+        p->eps1 = 0.05f;
+        p->eps2 = 0.05f;
+        p->dhat1_limit_mps2 = 0.5f * 9.81f;
+        p->dhat2_limit_radps2 = 200.0f;
+        p->motor_tau_s = 0.03f;
+    }
+    return HGDO_OK;
+}
+
+/* Writes "field: reason" into message, truncated and always NUL-terminated. */
+static int32_t hgdo_reject(char *message, uint32_t size, const char *field, const char *reason)
+{
+    if (message != 0 && size > 0u) {
+        uint32_t n = 0u;
+        const char *parts[3] = {field, ": ", reason};
+        for (int k = 0; k < 3; k++) {
+            for (const char *ch = parts[k]; *ch != '\0' && n + 1u < size; ch++) {
+                message[n++] = *ch;
+            }
+        }
+        message[n] = '\0';
+    }
+    return HGDO_ERR_PARAM;
+}
+
+static int hgdo_positive(float x)
+{
+    return x > 0.0f && hgdo_is_finite(x);
+}
+
+static int hgdo_nonnegative(float x)
+{
+    return x >= 0.0f && hgdo_is_finite(x);
+}
+
+static int hgdo_positive3(const float v[3])
+{
+    return hgdo_positive(v[0]) && hgdo_positive(v[1]) && hgdo_positive(v[2]);
+}
+
+static int hgdo_nonnegative3(const float v[3])
+{
+    return hgdo_nonnegative(v[0]) && hgdo_nonnegative(v[1]) && hgdo_nonnegative(v[2]);
+}
+
+#define HGDO_REQUIRE(cond, field, reason)                                                      \
+    do {                                                                                       \
+        if (!(cond)) {                                                                         \
+            return hgdo_reject(message, message_size, field, reason);                         \
+        }                                                                                      \
+    } while (0)
+
+int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t message_size)
+{
+    if (p == 0) {
+        return hgdo_reject(message, message_size, "params", "NULL pointer");
+    }
+    HGDO_REQUIRE(hgdo_positive(p->mass_kg), "mass_kg", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive3(p->inertia_kgm2), "inertia_kgm2", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->gravity_mps2), "gravity_mps2", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->arm_length_m), "arm_length_m", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->thrust_to_torque_m), "thrust_to_torque_m",
+                 "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->motor_thrust_max_n), "motor_thrust_max_n",
+                 "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_nonnegative(p->thrust_min_n), "thrust_min_n", "must be finite and >= 0");
+    HGDO_REQUIRE(hgdo_positive(p->thrust_max_n) && p->thrust_max_n > p->thrust_min_n,
+                 "thrust_max_n", "must be finite and > thrust_min_n");
+    HGDO_REQUIRE(p->thrust_max_n <= 4.0f * p->motor_thrust_max_n, "thrust_max_n",
+                 "must be <= 4 * motor_thrust_max_n");
+    HGDO_REQUIRE(hgdo_positive(p->plus_thrust_coeff), "plus_thrust_coeff",
+                 "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->plus_torque_coeff), "plus_torque_coeff",
+                 "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->plus_arm_m), "plus_arm_m", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive3(p->lambda1), "lambda1", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_nonnegative3(p->k1), "k1", "must be finite and >= 0");
+    HGDO_REQUIRE(hgdo_nonnegative3(p->gain_l1), "gain_l1", "must be finite and >= 0");
+    HGDO_REQUIRE(hgdo_positive3(p->mu1), "mu1", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive3(p->lambda2), "lambda2", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_nonnegative3(p->k2), "k2", "must be finite and >= 0");
+    HGDO_REQUIRE(hgdo_nonnegative3(p->gain_l2), "gain_l2", "must be finite and >= 0");
+    HGDO_REQUIRE(hgdo_positive3(p->mu2), "mu2", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->uz_min_mps2), "uz_min_mps2", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->tilt_max_rad) && p->tilt_max_rad < 1.5f, "tilt_max_rad",
+                 "must be in (0, 1.5) rad");
+    HGDO_REQUIRE(hgdo_positive(p->ref_wn_radps), "ref_wn_radps", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->eps1), "eps1", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_positive(p->eps2), "eps2", "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_nonnegative(p->dhat1_limit_mps2), "dhat1_limit_mps2",
+                 "must be finite and >= 0 (0 = no clamp)");
+    HGDO_REQUIRE(hgdo_nonnegative(p->dhat2_limit_radps2), "dhat2_limit_radps2",
+                 "must be finite and >= 0 (0 = no clamp)");
+    HGDO_REQUIRE(hgdo_nonnegative(p->motor_tau_s), "motor_tau_s",
+                 "must be finite and >= 0 (0 = off)");
+    HGDO_REQUIRE(p->observer == HGDO_OBSERVER_OFF || p->observer == HGDO_OBSERVER_HGDO,
+                 "observer", "unknown observer (0 off, 1 hgdo)");
+    HGDO_REQUIRE(p->discretisation == HGDO_DISC_EXACT || p->discretisation == HGDO_DISC_EULER,
+                 "discretisation", "unknown discretisation (0 exact, 1 euler)");
+    HGDO_REQUIRE(p->mixer == HGDO_MIXER_X || p->mixer == HGDO_MIXER_PLUS_PAPER, "mixer",
+                 "unknown mixer (0 x, 1 plus_paper)");
+    HGDO_REQUIRE(p->tick_rate_hz > 0 && p->tick_rate_hz <= 100000, "tick_rate_hz",
+                 "must be in 1..100000 (dt must be > 0)");
+    HGDO_REQUIRE(p->outer_rate_hz > 0 && p->tick_rate_hz % p->outer_rate_hz == 0,
+                 "outer_rate_hz", "must be > 0 (dt > 0) and divide tick_rate_hz");
+    HGDO_REQUIRE(p->inner_rate_hz > 0 && p->tick_rate_hz % p->inner_rate_hz == 0,
+                 "inner_rate_hz", "must be > 0 (dt > 0) and divide tick_rate_hz");
+    HGDO_REQUIRE(p->inner_rate_hz % p->outer_rate_hz == 0, "outer_rate_hz",
+                 "must divide inner_rate_hz (outer ticks fall on inner ticks)");
+    HGDO_REQUIRE(p->fault_hold_ticks >= 0, "fault_hold_ticks", "must be >= 0");
+    if (p->discretisation == HGDO_DISC_EULER) {
+        /* Forward Euler pole 1 - dt/eps leaves the unit circle at dt/eps >= 2. */
+        float dt_outer = 1.0f / (float)p->outer_rate_hz;
+        float dt_inner = 1.0f / (float)p->inner_rate_hz;
+        HGDO_REQUIRE(dt_outer < 2.0f * p->eps1, "eps1", "Euler needs eps1 > dt_outer/2");
+        HGDO_REQUIRE(dt_inner < 2.0f * p->eps2, "eps2", "Euler needs eps2 > dt_inner/2");
+    }
+    if (message != 0 && message_size > 0u) {
+        message[0] = '\0';
+    }
+    return HGDO_OK;
+}
+
+/* Derived coefficients from validated parameters. */
+static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
+{
+    float dt_outer = 1.0f / (float)p->outer_rate_hz;
+    float dt_inner = 1.0f / (float)p->inner_rate_hz;
+    int32_t status = hgdo_observer_coef(&d->obs1, p->eps1, dt_outer, p->discretisation);
+    if (status == HGDO_OK) {
+        status = hgdo_observer_coef(&d->obs2, p->eps2, dt_inner, p->discretisation);
+    }
+    if (status == HGDO_OK) {
+        status = hgdo_ref_coef(&d->ref, p->ref_wn_radps, dt_inner);
+    }
+    if (status != HGDO_OK) {
+        return status;
+    }
+    const float *j = p->inertia_kgm2;
+    d->inv_mass = 1.0f / p->mass_kg;
+    for (int i = 0; i < 3; i++) {
+        d->inv_inertia[i] = 1.0f / j[i];
+        d->inv_mu1[i] = 1.0f / p->mu1[i];
+        d->inv_mu2[i] = 1.0f / p->mu2[i];
+    }
+    d->f2_coef[0] = (j[1] - j[2]) / j[0];
+    d->f2_coef[1] = (j[2] - j[0]) / j[1];
+    d->f2_coef[2] = (j[0] - j[1]) / j[2];
+    d->tan_tilt_max = tanf(p->tilt_max_rad);
+    d->mix_arm = p->arm_length_m * 0.707106781186548f;
+    d->inv_4arm = 1.0f / (4.0f * d->mix_arm);
+    d->inv_4kappa = 1.0f / (4.0f * p->thrust_to_torque_m);
+    if (p->motor_tau_s > 0.0f) {
+        /* Motor model y' = (u - y)/tau with u held over one inner step: the end value is
+           u + (y - u) exp(-dt/tau); its mean over the step is u + (y - u) tau/dt (1 - e). */
+        float ratio = dt_inner / p->motor_tau_s;
+        d->lag_end = expf(-ratio);
+        d->lag_mean = -expm1f(-ratio) / ratio;
+    } else {
+        d->lag_end = 0.0f;
+        d->lag_mean = 0.0f;
+    }
+    d->ticks_per_outer = p->tick_rate_hz / p->outer_rate_hz;
+    d->ticks_per_inner = p->tick_rate_hz / p->inner_rate_hz;
+    d->inv_outer_samples = (float)p->outer_rate_hz / (float)p->inner_rate_hz;
+    return HGDO_OK;
+}
+
+void hgdo_reset(hgdo_controller_t *c)
+{
+    if (c == 0) {
+        return;
+    }
+    hgdo_observer_reset(&c->obs1);
+    hgdo_observer_reset(&c->obs2);
+    for (int i = 0; i < 3; i++) {
+        c->ref.value[i] = 0.0f;
+        c->ref.rate[i] = 0.0f;
+        c->eta_cmd_rad[i] = 0.0f;
+        c->applied_torque_nm[i] = 0.0f;
+        c->model_torque_nm[i] = 0.0f;
+        c->accel_sum_mps2[i] = 0.0f;
+    }
+    c->ref.initialised = 0;
+    c->thrust_cmd_n = 0.0f;
+    c->have_outer_cmd = 0;
+    c->applied_thrust_n = 0.0f;
+    c->model_thrust_n = 0.0f;
+    c->accel_count = 0;
+    for (int i = 0; i < 4; i++) {
+        c->last_motor[i] = 0.0f;
+    }
+    c->fault_ticks = 0;
+}
+
+int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p)
+{
+    if (c == 0 || p == 0) {
+        return HGDO_ERR_NULL;
+    }
+    int32_t status = hgdo_params_check(p, 0, 0u);
+    if (status != HGDO_OK) {
+        return status;
+    }
+    hgdo_derived_t derived;
+    status = hgdo_derive(p, &derived);
+    if (status != HGDO_OK) {
+        return status;
+    }
+    c->params = *p;
+    c->derived = derived;
+    return HGDO_OK;
+}
+
+int32_t hgdo_init(hgdo_controller_t *c, const hgdo_params_t *p)
+{
+    int32_t status = hgdo_set_params(c, p);
+    if (status == HGDO_OK) {
+        hgdo_reset(c);
+    }
+    return status;
+}
+
+static int hgdo_vec_within(const float v[3], float limit)
+{
+    return hgdo_within(v[0], limit) && hgdo_within(v[1], limit) && hgdo_within(v[2], limit);
+}
+
+/* Range/finiteness check of everything the step reads; false for any NaN or Inf. */
+static int hgdo_inputs_valid(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp)
+{
+    return hgdo_vec_within(m->position_m, HGDO_LIMIT_POSITION_M) &&
+           hgdo_vec_within(m->velocity_mps, HGDO_LIMIT_VELOCITY_MPS) &&
+           hgdo_vec_within(m->eta_rad, HGDO_LIMIT_ANGLE_RAD) &&
+           hgdo_vec_within(m->gyro_radps, HGDO_LIMIT_RATE_RADPS) &&
+           (sp->mode == HGDO_MODE_OFF || sp->mode == HGDO_MODE_POSITION ||
+            sp->mode == HGDO_MODE_ATTITUDE) &&
+           hgdo_vec_within(sp->position_m, HGDO_LIMIT_POSITION_M) &&
+           hgdo_vec_within(sp->velocity_mps, HGDO_LIMIT_VELOCITY_MPS) &&
+           hgdo_vec_within(sp->acceleration_mps2, HGDO_LIMIT_ACCEL_MPS2) &&
+           hgdo_within(sp->yaw_rad, HGDO_LIMIT_ANGLE_RAD) &&
+           hgdo_vec_within(sp->eta_rad, HGDO_LIMIT_ANGLE_RAD) &&
+           hgdo_within(sp->thrust_n, HGDO_LIMIT_THRUST_N);
+}
+
+/* Estimate handed to the control law: zero without an observer, optionally clamped. */
+static uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float dhat[3], float limit,
+                                  float used[3])
+{
+    uint32_t flags = 0u;
+    for (int i = 0; i < 3; i++) {
+        float v = (c->params.observer == HGDO_OBSERVER_OFF) ? 0.0f : dhat[i];
+        if (limit > 0.0f && (v > limit || v < -limit)) {
+            v = hgdo_clampf(v, -limit, limit);
+            flags = HGDO_FLAG_DHAT_CLAMP;
+        }
+        used[i] = v;
+    }
+    return flags;
+}
+
+/* Outer tick: HGDO1 on x2 with w1 = g - mean(b(eta) T_app/m), then SMC1. */
+static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                const hgdo_setpoint_t *sp, int on_grid, hgdo_output_t *out)
+{
+    const hgdo_derived_t *d = &c->derived;
+    if (on_grid) {
+        float w1[3] = {0.0f, 0.0f, c->params.gravity_mps2};
+        if (c->accel_count > 0) {
+            float inv_n = (c->accel_count * c->params.outer_rate_hz == c->params.inner_rate_hz)
+                              ? d->inv_outer_samples
+                              : 1.0f / (float)c->accel_count;
+            for (int i = 0; i < 3; i++) {
+                w1[i] -= c->accel_sum_mps2[i] * inv_n;
+            }
+        }
+        hgdo_observer_update(&c->obs1, &d->obs1, m->velocity_mps, w1);
+        for (int i = 0; i < 3; i++) {
+            c->accel_sum_mps2[i] = 0.0f;
+        }
+        c->accel_count = 0;
+    }
+    float dhat_law[3];
+    uint32_t flags = hgdo_law_estimate(c, c->obs1.dhat, c->params.dhat1_limit_mps2, dhat_law);
+    flags |= hgdo_smc_position(c, m, sp, dhat_law, out);
+    for (int i = 0; i < 3; i++) {
+        out->dhat1_mps2[i] = c->obs1.dhat[i];
+        c->eta_cmd_rad[i] = out->eta_cmd_rad[i];
+    }
+    c->thrust_cmd_n = out->thrust_cmd_n;
+    c->have_outer_cmd = 1;
+    return flags | HGDO_FLAG_OUTER_RAN;
+}
+
+/* Inner tick: x4, HGDO2 with w2 = -f2(x4_prev) - tau_app/J, reference filter, SMC2, mixer. */
+static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                hgdo_output_t *out)
+{
+    const hgdo_params_t *p = &c->params;
+    const hgdo_derived_t *d = &c->derived;
+    float eta_dot[3];
+    hgdo_euler_rates(m->eta_rad, m->gyro_radps, eta_dot);
+
+    /* w2 over the interval that ends now: f2 at its start (x_prev), the torque applied then */
+    const float *x4_prev = c->obs2.x_prev;
+    float w2[3];
+    w2[0] = -d->f2_coef[0] * x4_prev[1] * x4_prev[2];
+    w2[1] = -d->f2_coef[1] * x4_prev[0] * x4_prev[2];
+    w2[2] = -d->f2_coef[2] * x4_prev[0] * x4_prev[1];
+    for (int i = 0; i < 3; i++) {
+        w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];
+    }
+    hgdo_observer_update(&c->obs2, &d->obs2, eta_dot, w2);
+
+    float ref[3], ref_dot[3], ref_ddot[3];
+    hgdo_ref_step(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
+
+    float dhat_law[3];
+    uint32_t flags = hgdo_law_estimate(c, c->obs2.dhat, p->dhat2_limit_radps2, dhat_law);
+    hgdo_smc_attitude(c, m->eta_rad, eta_dot, ref, ref_dot, ref_ddot, dhat_law, out);
+
+    float thrust_app;
+    float torque_app[3];
+    if (p->mixer == HGDO_MIXER_PLUS_PAPER) {
+        flags |= hgdo_mix_plus(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor, &thrust_app,
+                               torque_app);
+    } else {
+        flags |= hgdo_mix_x(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor, &thrust_app,
+                            torque_app);
+    }
+    out->thrust_cmd_n = c->thrust_cmd_n;
+    out->thrust_n = thrust_app;
+    for (int i = 0; i < 3; i++) {
+        out->torque_nm[i] = torque_app[i];
+        out->dhat2_radps2[i] = c->obs2.dhat[i];
+        out->eta_ref_rad[i] = ref[i];
+        out->eta_ref_dot_radps[i] = ref_dot[i];
+        out->eta_ref_ddot_radps2[i] = ref_ddot[i];
+        out->eta_dot_radps[i] = eta_dot[i];
+    }
+
+    /* What the observers see of this interval: the applied wrench, optionally through the
+       first-order motor model (its mean over the interval), SPEC 3. */
+    float mean = d->lag_mean, end = d->lag_end;
+    c->applied_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * mean;
+    c->model_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * end;
+    for (int i = 0; i < 3; i++) {
+        c->applied_torque_nm[i] = torque_app[i] + (c->model_torque_nm[i] - torque_app[i]) * mean;
+        c->model_torque_nm[i] = torque_app[i] + (c->model_torque_nm[i] - torque_app[i]) * end;
+    }
+    float b[3];
+    hgdo_thrust_direction(m->eta_rad, b);
+    float accel = c->applied_thrust_n * d->inv_mass;
+    for (int i = 0; i < 3; i++) {
+        c->accel_sum_mps2[i] += b[i] * accel;
+    }
+    c->accel_count += 1;
+    return flags | HGDO_FLAG_INNER_RAN;
+}
+
+static void hgdo_set_motors(float motor[4], const float value[4])
+{
+    for (int i = 0; i < 4; i++) {
+        motor[i] = value[i];
+    }
+}
+
+static int hgdo_motors_valid(const float motor[4])
+{
+    for (int i = 0; i < 4; i++) {
+        if (!(motor[i] >= 0.0f && motor[i] <= 1.0f)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Bad input or output: hold the last valid command for fault_hold_ticks, then cut. */
+static int32_t hgdo_fault(hgdo_controller_t *c, hgdo_output_t *out, int32_t status)
+{
+    static const float zero[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+    c->fault_ticks += (c->fault_ticks < 0x7fffffff) ? 1 : 0;
+    if (c->fault_ticks <= c->params.fault_hold_ticks) {
+        hgdo_set_motors(out->motor, c->last_motor);
+        out->event_flags = HGDO_FLAG_HOLD;
+    } else {
+        hgdo_set_motors(out->motor, zero);
+        hgdo_set_motors(c->last_motor, zero);
+        out->event_flags = HGDO_FLAG_CUT;
+    }
+    out->status = status;
+    return status;
+}
+
+int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
+                  uint32_t tick, hgdo_output_t *out)
+{
+    if (out == 0) {
+        return HGDO_ERR_NULL;
+    }
+    if (c == 0 || m == 0 || sp == 0) {
+        for (int i = 0; i < 4; i++) {
+            out->motor[i] = 0.0f;
+        }
+        out->status = HGDO_ERR_NULL;
+        out->event_flags = HGDO_FLAG_CUT;
+        return HGDO_ERR_NULL;
+    }
+    if (!hgdo_inputs_valid(m, sp)) {
+        return hgdo_fault(c, out, HGDO_ERR_INPUT);
+    }
+    if (sp->mode == HGDO_MODE_OFF) {
+        hgdo_reset(c);
+        for (int i = 0; i < 4; i++) {
+            out->motor[i] = 0.0f;
+        }
+        out->thrust_n = 0.0f;
+        out->thrust_cmd_n = 0.0f;
+        for (int i = 0; i < 3; i++) {
+            out->torque_nm[i] = 0.0f;
+            out->torque_cmd_nm[i] = 0.0f;
+        }
+        out->status = HGDO_OK;
+        out->event_flags = HGDO_FLAG_CUT;
+        return HGDO_OK;
+    }
+
+    const hgdo_derived_t *d = &c->derived;
+    uint32_t flags = 0u;
+    int outer_due = (tick % (uint32_t)d->ticks_per_outer) == 0u;
+    int inner_due = (tick % (uint32_t)d->ticks_per_inner) == 0u;
+    if (sp->mode == HGDO_MODE_ATTITUDE) {
+        /* inner loop only: the setpoint gives angles and thrust; the translational observer
+           restarts consistently when position mode returns */
+        hgdo_observer_reset(&c->obs1);
+        c->accel_count = 0;
+        for (int i = 0; i < 3; i++) {
+            c->accel_sum_mps2[i] = 0.0f;
+            c->eta_cmd_rad[i] = sp->eta_rad[i];
+            out->eta_cmd_rad[i] = sp->eta_rad[i];
+        }
+        c->eta_cmd_rad[2] = hgdo_wrap_pi(sp->eta_rad[2]);
+        c->thrust_cmd_n = hgdo_clampf(sp->thrust_n, 0.0f, c->params.thrust_max_n);
+        c->have_outer_cmd = 1;
+    } else if (outer_due || !c->have_outer_cmd) {
+        /* off the grid (first tick in position mode) the loop runs but the observer waits
+           for a grid tick, so its fixed dt stays exact */
+        flags |= hgdo_outer_tick(c, m, sp, outer_due, out);
+    }
+    if (inner_due) {
+        flags |= hgdo_inner_tick(c, m, out);
+        if (!hgdo_motors_valid(out->motor)) {
+            /* cannot happen with ranged inputs; if it does, the state is suspect: restart it */
+            hgdo_observer_reset(&c->obs1);
+            hgdo_observer_reset(&c->obs2);
+            c->ref.initialised = 0;
+            return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
+        }
+        hgdo_set_motors(c->last_motor, out->motor);
+    } else {
+        hgdo_set_motors(out->motor, c->last_motor);
+    }
+    c->fault_ticks = 0;
+    out->status = HGDO_OK;
+    out->event_flags = flags;
+    return HGDO_OK;
+}
+
+int32_t hgdo_run_batch(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                       const hgdo_setpoint_t *sp, uint32_t first_tick, uint32_t n,
+                       hgdo_output_t *outputs)
+{
+    if (c == 0 || m == 0 || sp == 0 || outputs == 0) {
+        return -1;
+    }
+    int32_t failures = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        if (i > 0u) {
+            outputs[i] = outputs[i - 1u]; /* skipped ticks keep the previous output */
+        }
+        if (hgdo_step(c, &m[i], &sp[i], first_tick + i, &outputs[i]) != HGDO_OK) {
+            failures++;
+        }
+    }
+    return failures;
+}
+
+uint32_t hgdo_struct_size(int32_t which)
+{
+    switch (which) {
+    case HGDO_STRUCT_PARAMS:
+        return (uint32_t)sizeof(hgdo_params_t);
+    case HGDO_STRUCT_MEASUREMENT:
+        return (uint32_t)sizeof(hgdo_measurement_t);
+    case HGDO_STRUCT_SETPOINT:
+        return (uint32_t)sizeof(hgdo_setpoint_t);
+    case HGDO_STRUCT_OUTPUT:
+        return (uint32_t)sizeof(hgdo_output_t);
+    case HGDO_STRUCT_CONTROLLER:
+        return (uint32_t)sizeof(hgdo_controller_t);
+    default:
+        return 0u;
+    }
+}
+
+int32_t hgdo_layout_version(void)
+{
+    return HGDO_LAYOUT_VERSION;
+}

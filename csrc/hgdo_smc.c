@@ -1,0 +1,108 @@
+/*
+ * hgdo_smc.c - sliding mode control laws of the paper (eq:s, eq:u, eq:u2, eq:u3; SPEC 4) and
+ * the Euler kinematics x4 = H(eta) omega (eq:H).
+ *
+ * Errors are e = x_d - x with all gains positive (SPEC 1). The sign function of eq:u is
+ * replaced by sat(s/mu), as the paper does in its experiments.
+ */
+#include "hgdo_internal.h"
+
+/* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
+#define HGDO_MIN_COS_THETA 1.0e-3f
+
+void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3])
+{
+    float sphi = sinf(eta_rad[0]), cphi = cosf(eta_rad[0]);
+    float sth = sinf(eta_rad[1]), cth = cosf(eta_rad[1]);
+    if (cth >= 0.0f && cth < HGDO_MIN_COS_THETA) {
+        cth = HGDO_MIN_COS_THETA;
+    } else if (cth < 0.0f && cth > -HGDO_MIN_COS_THETA) {
+        cth = -HGDO_MIN_COS_THETA;
+    }
+    float inv_cth = 1.0f / cth;
+    float q = gyro_radps[1], r = gyro_radps[2];
+    float yaw_part = (sphi * q + cphi * r) * inv_cth; /* psi' = (s(phi) q + c(phi) r)/c(theta) */
+    eta_dot[0] = gyro_radps[0] + yaw_part * sth;      /* phi' = p + s(phi)t(theta) q + ... */
+    eta_dot[1] = cphi * q - sphi * r;
+    eta_dot[2] = yaw_part;
+}
+
+uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t *m,
+                           const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
+                           hgdo_output_t *out)
+{
+    const hgdo_params_t *p = &c->params;
+    const hgdo_derived_t *d = &c->derived;
+    uint32_t flags = 0u;
+    float u[3];
+    for (int i = 0; i < 3; i++) {
+        float e = sp->position_m[i] - m->position_m[i];
+        float e_dot = sp->velocity_mps[i] - m->velocity_mps[i];
+        float s = e_dot + p->lambda1[i] * e; /* eq:s */
+        out->s1[i] = s;
+        /* eq:u: u1 = x1d'' + g - dhat1 + lam1 e1' + k1 sat(s1/mu1) + L1 s1 */
+        u[i] = sp->acceleration_mps2[i] - dhat1_mps2[i] + p->lambda1[i] * e_dot +
+               p->k1[i] * hgdo_satf(s * d->inv_mu1[i]) + p->gain_l1[i] * s;
+    }
+    u[2] += p->gravity_mps2;
+
+    /* 1. never command inverted flight (keeps atan2 on its principal branch) */
+    if (u[2] < p->uz_min_mps2) {
+        u[2] = p->uz_min_mps2;
+        flags |= HGDO_FLAG_UZ_FLOOR;
+    }
+    /* 2. tilt cone: |(ux, uy)| <= uz tan(tilt_max), direction kept */
+    float horizontal = sqrtf(u[0] * u[0] + u[1] * u[1]);
+    float horizontal_max = u[2] * d->tan_tilt_max;
+    if (horizontal > horizontal_max) {
+        float scale = horizontal_max / horizontal;
+        u[0] *= scale;
+        u[1] *= scale;
+        flags |= HGDO_FLAG_TILT_LIMIT;
+    }
+    /* 3. eq:u3 with atan2: theta_d, then phi_d */
+    float spsi = sinf(sp->yaw_rad), cpsi = cosf(sp->yaw_rad);
+    float theta_d = atan2f(u[0] * cpsi + u[1] * spsi, u[2]);
+    float phi_d = atan2f(cosf(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
+    /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped */
+    float thrust = p->mass_kg * sqrtf(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {
+        thrust = hgdo_clampf(thrust, p->thrust_min_n, p->thrust_max_n);
+        flags |= HGDO_FLAG_THRUST_LIMIT;
+    }
+    for (int i = 0; i < 3; i++) {
+        out->u1_mps2[i] = u[i];
+    }
+    out->eta_cmd_rad[0] = phi_d;
+    out->eta_cmd_rad[1] = theta_d;
+    out->eta_cmd_rad[2] = hgdo_wrap_pi(sp->yaw_rad);
+    out->thrust_cmd_n = thrust;
+    return flags;
+}
+
+void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],
+                       const float eta_dot_radps[3], const float ref_rad[3],
+                       const float ref_dot_radps[3], const float ref_ddot_radps2[3],
+                       const float dhat2_radps2[3], hgdo_output_t *out)
+{
+    const hgdo_params_t *p = &c->params;
+    const hgdo_derived_t *d = &c->derived;
+    /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
+    float f2[3];
+    f2[0] = d->f2_coef[0] * eta_dot_radps[1] * eta_dot_radps[2];
+    f2[1] = d->f2_coef[1] * eta_dot_radps[0] * eta_dot_radps[2];
+    f2[2] = d->f2_coef[2] * eta_dot_radps[0] * eta_dot_radps[1];
+    for (int i = 0; i < 3; i++) {
+        float e = ref_rad[i] - eta_rad[i];
+        if (i == 2) {
+            e = hgdo_wrap_pi(e); /* yaw error the short way round */
+        }
+        float e_dot = ref_dot_radps[i] - eta_dot_radps[i];
+        float s = e_dot + p->lambda2[i] * e; /* eq:s */
+        out->s2[i] = s;
+        /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2 */
+        float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + p->lambda2[i] * e_dot +
+                   p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
+        out->torque_cmd_nm[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
+    }
+}

@@ -1,0 +1,157 @@
+"""Controller parameters as a typed Python object (mirror of ``hgdo_params_t`` in csrc/hgdo.h).
+
+The field names, order and units are those of the C struct; the bindings check at import that
+the two agree. Presets come from the C core (``hgdo_params_preset``) so C, firmware and Python
+share one copy of the numbers.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Tuple
+
+Vec3 = Tuple[float, float, float]
+
+OBSERVERS = {"off": 0, "hgdo": 1}
+DISCRETISATIONS = {"exact": 0, "euler": 1}
+MIXERS = {"x": 0, "plus_paper": 1}
+PRESETS = {"paper": 0, "crazyflie": 1}
+
+
+class HgdoError(Exception):
+    """Base class of the errors the hgdo package raises."""
+
+
+class ParamError(HgdoError, ValueError):
+    """An invalid parameter; ``.field`` names it, the message says why."""
+
+    def __init__(self, field_name: str, reason: str):
+        super().__init__(f"{field_name}: {reason}")
+        self.field = field_name
+        self.reason = reason
+
+
+def _vec3():
+    return field(default=(0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class Params:
+    """All tunables of the controller, SI units (see the C header for each field's meaning).
+
+    Build one with :meth:`preset` and change fields with :meth:`replace`; enumerations are
+    given by name (``observer="off"``, ``mixer="plus_paper"``).
+    """
+
+    mass_kg: float = 0.0                      # m [kg]
+    inertia_kgm2: Vec3 = _vec3()              # J diagonal [kg m^2]
+    gravity_mps2: float = 0.0                 # g [m/s^2]
+    arm_length_m: float = 0.0                 # centre to motor [m]
+    thrust_to_torque_m: float = 0.0           # kappa [m]
+    motor_thrust_max_n: float = 0.0           # one motor at command 1 [N]
+    thrust_min_n: float = 0.0                 # collective command clamp [N]
+    thrust_max_n: float = 0.0                 # collective command clamp [N]
+    plus_thrust_coeff: float = 0.0            # kT, "+" mixer [N s^2]
+    plus_torque_coeff: float = 0.0            # kQ, "+" mixer [N m s^2]
+    plus_arm_m: float = 0.0                   # l, "+" mixer [m]
+    lambda1: Vec3 = _vec3()                   # [1/s]
+    k1: Vec3 = _vec3()                        # [m/s^2]
+    gain_l1: Vec3 = _vec3()                   # L1 [1/s]
+    mu1: Vec3 = _vec3()                       # [m/s]
+    lambda2: Vec3 = _vec3()                   # [1/s]
+    k2: Vec3 = _vec3()                        # [rad/s^2]
+    gain_l2: Vec3 = _vec3()                   # L2 [1/s]
+    mu2: Vec3 = _vec3()                       # [rad/s]
+    uz_min_mps2: float = 0.0                  # [m/s^2]
+    tilt_max_rad: float = 0.0                 # [rad]
+    ref_wn_radps: float = 0.0                 # reference filter wn [rad/s]
+    eps1: float = 0.0                         # HGDO time constant, position [s]
+    eps2: float = 0.0                         # HGDO time constant, attitude [s]
+    dhat1_limit_mps2: float = 0.0             # 0 = no clamp [m/s^2]
+    dhat2_limit_radps2: float = 0.0           # 0 = no clamp [rad/s^2]
+    motor_tau_s: float = 0.0                  # observer's motor model, 0 = off [s]
+    observer: str = "hgdo"                    # "hgdo" | "off" (SMC only)
+    discretisation: str = "exact"             # "exact" | "euler"
+    mixer: str = "x"                          # "x" | "plus_paper"
+    tick_rate_hz: int = 1000
+    outer_rate_hz: int = 100
+    inner_rate_hz: int = 500
+    fault_hold_ticks: int = 50
+
+    @staticmethod
+    def preset(name: str = "crazyflie") -> "Params":
+        """The named preset: ``"paper"`` (Table 1, signs resolved) or ``"crazyflie"``."""
+        from . import core  # the numbers live in the C core
+
+        return core.preset_params(name)
+
+    def replace(self, **changes) -> "Params":
+        """A copy with some fields changed; unknown names raise ParamError."""
+        names = {f.name for f in dataclasses.fields(self)}
+        for key in changes:
+            if key not in names:
+                raise ParamError(key, f"no such parameter (known: {', '.join(sorted(names))})")
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def coded(self) -> dict:
+        """Field values as the C struct stores them (enumerations as integers).
+
+        Raises ParamError for an unknown enumeration name or a wrongly shaped vector.
+        """
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            table = {"observer": OBSERVERS, "discretisation": DISCRETISATIONS,
+                     "mixer": MIXERS}.get(f.name)
+            if table is not None:
+                if value not in table:
+                    raise ParamError(f.name, f"unknown value {value!r} (one of {sorted(table)})")
+                value = table[value]
+            elif f.type == "Vec3" or isinstance(value, (tuple, list)):
+                try:
+                    value = tuple(float(v) for v in value)
+                except (TypeError, ValueError):
+                    raise ParamError(f.name, f"expected 3 numbers, got {value!r}") from None
+                if len(value) != 3:
+                    raise ParamError(f.name, f"expected 3 numbers, got {len(value)}")
+            elif f.type == "int":
+                if isinstance(value, bool) or not float(value).is_integer():
+                    raise ParamError(f.name, f"expected an integer, got {value!r}")
+                value = int(value)
+            else:
+                try:
+                    value = float(value)
+                except (TypeError, ValueError):
+                    raise ParamError(f.name, f"expected a number, got {value!r}") from None
+            out[f.name] = value
+        return out
+
+    @staticmethod
+    def from_coded(values: dict) -> "Params":
+        """Inverse of :meth:`coded`."""
+        decoded = dict(values)
+        for name, table in (("observer", OBSERVERS), ("discretisation", DISCRETISATIONS),
+                            ("mixer", MIXERS)):
+            inverse = {v: k for k, v in table.items()}
+            decoded[name] = inverse.get(int(decoded[name]), str(decoded[name]))
+        for key, value in decoded.items():
+            if isinstance(value, (list, tuple)):
+                decoded[key] = tuple(float(v) for v in value)
+        return Params(**decoded)
+
+    def dt_outer(self) -> float:
+        return 1.0 / self.outer_rate_hz
+
+    def dt_inner(self) -> float:
+        return 1.0 / self.inner_rate_hz
+
+
+def is_finite_number(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False

@@ -1,0 +1,163 @@
+/* Mixer (SPEC 5): X allocation in the firmware's motor order, prioritised desaturation, and the
+   corrected "+" paper mixer. */
+#include <math.h>
+#include <stdint.h>
+
+#include "check.h"
+#include "hgdo.h"
+
+static hgdo_controller_t make_controller(void)
+{
+    hgdo_params_t p;
+    hgdo_controller_t c;
+    hgdo_params_preset(&p, HGDO_PRESET_CRAZYFLIE);
+    hgdo_init(&c, &p);
+    return c;
+}
+
+static void hover_splits_thrust_evenly(void)
+{
+    hgdo_controller_t c = make_controller();
+    float motor[4], thrust, torque[3];
+    const float zero[3] = {0.0f, 0.0f, 0.0f};
+    uint32_t flags = hgdo_mix_x(&c, 0.3f, zero, motor, &thrust, torque);
+    CHECK(flags == 0u);
+    for (int i = 0; i < 4; i++) {
+        CHECK_NEAR(motor[i], 0.3f / 4.0f / 0.12f, 1e-6f); /* float32 rounding */
+    }
+    CHECK_NEAR(thrust, 0.3f, 1e-7f);
+}
+
+/* Signs against the geometry: M1 front-right (+a,-a), M2 rear-right, M3 rear-left,
+   M4 front-left; M1/M3 react -z. */
+static void motor_order_and_signs_follow_the_firmware(void)
+{
+    hgdo_controller_t c = make_controller();
+    float motor[4], thrust, torque[3];
+    const float roll[3] = {1e-3f, 0.0f, 0.0f}, pitch[3] = {0.0f, 1e-3f, 0.0f};
+    const float yaw[3] = {0.0f, 0.0f, 1e-4f};
+    hgdo_mix_x(&c, 0.3f, roll, motor, &thrust, torque);
+    /* +tau_x (right side down) needs the left motors (+y: M3, M4) stronger */
+    CHECK(motor[2] > motor[0] && motor[3] > motor[1] && motor[2] == motor[3]);
+    hgdo_mix_x(&c, 0.3f, pitch, motor, &thrust, torque);
+    /* +tau_y (nose down) needs the rear motors (-x: M2, M3) stronger */
+    CHECK(motor[1] > motor[0] && motor[2] > motor[3] && motor[1] == motor[2]);
+    hgdo_mix_x(&c, 0.3f, yaw, motor, &thrust, torque);
+    /* +tau_z comes from the reaction of M2 and M4 */
+    CHECK(motor[1] > motor[0] && motor[3] > motor[2] && motor[1] == motor[3]);
+}
+
+static void unsaturated_request_round_trips(void)
+{
+    hgdo_controller_t c = make_controller();
+    float motor[4], thrust, torque[3];
+    const float request[3] = {4e-4f, -3e-4f, 5e-5f};
+    uint32_t flags = hgdo_mix_x(&c, 0.28f, request, motor, &thrust, torque);
+    CHECK(flags == 0u);
+    /* applied = requested to float32 rounding of the allocation (relative ~1e-6) */
+    CHECK_NEAR(thrust, 0.28f, 1e-6f);
+    CHECK_NEAR(torque[0], request[0], 1e-9f);
+    CHECK_NEAR(torque[1], request[1], 1e-9f);
+    CHECK_NEAR(torque[2], request[2], 1e-10f);
+}
+
+/* Deterministic pseudo-random numbers in [-1, 1] (no libc rand state). */
+static float uniform(uint32_t *state)
+{
+    *state = *state * 1664525u + 1013904223u;
+    return (float)(*state >> 8) * (2.0f / 16777216.0f) - 1.0f;
+}
+
+static void desaturation_keeps_limits_and_priority(void)
+{
+    hgdo_controller_t c = make_controller();
+    const float a = 0.046f * 0.70710678f, kappa = 0.0069929f, fmax = 0.12f;
+    uint32_t seed = 12345u;
+    int rp_kept = 0, yaw_kept = 0;
+    for (int n = 0; n < 20000; n++) {
+        float thrust_req = 0.3f * (uniform(&seed) + 1.0f);          /* 0 .. 0.6 N */
+        float request[3] = {uniform(&seed) * 0.008f, uniform(&seed) * 0.008f,
+                            uniform(&seed) * 0.002f};
+        float motor[4], thrust, torque[3];
+        uint32_t flags = hgdo_mix_x(&c, thrust_req, request, motor, &thrust, torque);
+        for (int i = 0; i < 4; i++) {
+            CHECK(motor[i] >= 0.0f && motor[i] <= 1.0f);
+        }
+        float A = request[0] / (4.0f * a), B = request[1] / (4.0f * a);
+        float Y = request[2] / (4.0f * kappa);
+        int rp_fits = 2.0f * (fabsf(A) + fabsf(B)) <= fmax * 0.999f;
+        if (rp_fits) {
+            /* roll/pitch is the first priority: kept exactly whenever it alone fits */
+            rp_kept++;
+            CHECK(!(flags & HGDO_FLAG_RP_DESAT));
+            CHECK_NEAR(torque[0], request[0], 2e-7f);
+            CHECK_NEAR(torque[1], request[1], 2e-7f);
+            float rp[4] = {-A - B, -A + B, A + B, A - B};
+            float up = (Y > 0.0f) ? fmaxf(rp[1], rp[3]) : fmaxf(rp[0], rp[2]);
+            float down = (Y > 0.0f) ? fminf(rp[0], rp[2]) : fminf(rp[1], rp[3]);
+            if (up - down + 2.0f * fabsf(Y) <= fmax * 0.999f) {
+                /* then yaw: kept whenever roll/pitch + yaw fit (collective gives way) */
+                yaw_kept++;
+                CHECK(!(flags & HGDO_FLAG_YAW_DESAT));
+                CHECK_NEAR(torque[2], request[2], 2e-8f);
+            }
+        } else if (2.0f * (fabsf(A) + fabsf(B)) > fmax * 1.001f) {
+            /* scaled down together: the roll/pitch direction is kept */
+            CHECK(flags & HGDO_FLAG_RP_DESAT);
+            CHECK_NEAR(torque[0] * request[1] - torque[1] * request[0], 0.0f, 1e-8f);
+        }
+        if (!(flags & HGDO_FLAG_THRUST_DESAT)) {
+            CHECK_NEAR(thrust, thrust_req, 1e-6f);
+        }
+    }
+    /* the sample covers both regimes (guards the test against a useless distribution) */
+    printf("  roll/pitch fits alone: %d of 20000, with yaw too: %d\n", rp_kept, yaw_kept);
+    CHECK(rp_kept > 2000 && yaw_kept > 1000 && rp_kept < 19000);
+}
+
+static void collective_gives_way_before_torque(void)
+{
+    hgdo_controller_t c = make_controller();
+    float motor[4], thrust, torque[3];
+    const float roll[3] = {2e-3f, 0.0f, 0.0f};
+    /* 0.47 N is nearly full throttle: a roll torque only fits if thrust comes down */
+    uint32_t flags = hgdo_mix_x(&c, 0.47f, roll, motor, &thrust, torque);
+    CHECK(flags & HGDO_FLAG_THRUST_DESAT);
+    CHECK(!(flags & HGDO_FLAG_RP_DESAT));
+    CHECK_NEAR(torque[0], 2e-3f, 1e-8f);
+    CHECK(thrust < 0.47f);
+    CHECK_NEAR(fmaxf(fmaxf(motor[0], motor[1]), fmaxf(motor[2], motor[3])), 1.0f, 1e-6f);
+}
+
+static void plus_mixer_round_trips(void)
+{
+    hgdo_params_t p;
+    hgdo_controller_t c;
+    hgdo_params_preset(&p, HGDO_PRESET_PAPER);
+    p.mixer = HGDO_MIXER_PLUS_PAPER;
+    CHECK(hgdo_init(&c, &p) == HGDO_OK);
+    float motor[4], thrust, torque[3];
+    const float request[3] = {2e-4f, -1e-4f, 3e-5f};
+    uint32_t flags = hgdo_mix_plus(&c, 0.27f, request, motor, &thrust, torque);
+    CHECK(flags == 0u);
+    /* float32 relative rounding (~1e-6) of W^2 values near 2e6 */
+    CHECK_NEAR(thrust, 0.27f, 2e-6f);
+    CHECK_NEAR(torque[0], request[0], 1e-8f);
+    CHECK_NEAR(torque[1], request[1], 1e-8f);
+    CHECK_NEAR(torque[2], request[2], 1e-8f);
+    /* rotor 4 (+y) takes the positive roll torque, rotor 3 (-x) the positive pitch */
+    const float roll[3] = {1e-4f, 0.0f, 0.0f};
+    hgdo_mix_plus(&c, 0.27f, roll, motor, &thrust, torque);
+    CHECK(motor[3] > motor[1] && motor[0] == motor[2]);
+}
+
+int main(void)
+{
+    RUN_TEST(hover_splits_thrust_evenly);
+    RUN_TEST(motor_order_and_signs_follow_the_firmware);
+    RUN_TEST(unsaturated_request_round_trips);
+    RUN_TEST(desaturation_keeps_limits_and_priority);
+    RUN_TEST(collective_gives_way_before_torque);
+    RUN_TEST(plus_mixer_round_trips);
+    return check_summary();
+}

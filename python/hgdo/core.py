@@ -267,32 +267,38 @@ class Controller:
         lib.hgdo_reset(self._c)
         ffi.memmove(self._out, b"\0" * ffi.sizeof("hgdo_output_t"), ffi.sizeof("hgdo_output_t"))
 
+    def output_view(self) -> np.void:
+        """The live output struct (fields by name: ``v["motor"]``); every step rewrites it."""
+        return self._out_view[0]
+
     def step(self, measurement: Measurement, setpoint: Setpoint, tick: int,
-             check: bool = True) -> np.record:
+             check: bool = True, copy: bool = True):
         """One tick. Returns a copy of the output struct as a numpy record (``out.motor``,
-        ``out.dhat1_mps2``, ...). With ``check`` (default), a tick rejected by the core's input
-        validation raises InputError naming the bad field; the safe output is ``e.output``."""
+        ``out.dhat1_mps2``, ...), or with ``copy=False`` nothing (read :meth:`output_view`).
+        With ``check`` (default), a tick rejected by the core's input validation raises
+        InputError naming the bad field; the safe output is ``e.output``."""
         if not isinstance(measurement, Measurement) or not isinstance(setpoint, Setpoint):
             raise TypeError("step(measurement: Measurement, setpoint: Setpoint, tick: int)")
         measurement.fill(self._meas)
         setpoint.fill(self._sp)
-        return self._step_filled(int(tick), check)
+        return self._step_filled(int(tick), check, copy)
 
     def step_arrays(self, measurement: np.ndarray, setpoint: np.ndarray, tick: int,
                     check: bool = True) -> np.record:
         """Like :meth:`step` with one-element records of MEASUREMENT_DTYPE/SETPOINT_DTYPE."""
         ffi.buffer(self._meas)[:] = _as_record_bytes(measurement, MEASUREMENT_DTYPE)
         ffi.buffer(self._sp)[:] = _as_record_bytes(setpoint, SETPOINT_DTYPE)
-        return self._step_filled(int(tick), check)
+        return self._step_filled(int(tick), check, True)
 
-    def _step_filled(self, tick: int, check: bool) -> np.record:
+    def _step_filled(self, tick: int, check: bool, copy: bool):
         if not 0 <= tick <= 0xFFFFFFFF:
             raise ValueError(f"tick: must be in 0..2^32-1, got {tick}")
         status = lib.hgdo_step(self._c, self._meas, self._sp, tick, self._out)
-        out = self._out_view.copy().view(np.recarray)[0]
         if check and status != lib.HGDO_OK:
-            raise self._error(status, out)
-        return out
+            raise self._error(status, self._out_view.copy().view(np.recarray)[0])
+        if copy:
+            return self._out_view.copy().view(np.recarray)[0]
+        return None
 
     def _error(self, status: int, out) -> HgdoError:
         text = STATUS_TEXT.get(status, f"status {status}")

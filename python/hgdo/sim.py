@@ -1,0 +1,343 @@
+"""Closed-loop simulation: the C controller (float32, through cffi) flying the float64 plant.
+
+Every flight runs the controller at the firmware's 1 kHz tick with its own rate gating
+(position 100 Hz, attitude/mixer 500 Hz by default) against ``hgdo.plant.Plant`` stepped with
+RK4 at the same 1 kHz, the motor commands held between ticks as the firmware holds them.
+
+``hgdo-sim`` (``main``) runs the embedded default: the paper's lemniscate with its sinusoidal
+disturbance, HGDO (eps = 0.01) against SMC only, prints an RMS table and writes a figure.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import pathlib
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Dict, Optional, Sequence
+
+import numpy as np
+
+from .core import Controller, Measurement, Setpoint
+from .params import ParamError, Params
+from .plant import Plant, PlantParams
+
+TWO_PI = 2.0 * math.pi
+
+
+# ---- trajectories and disturbances (SPEC 9) ------------------------------------------------
+
+def lemniscate(t: float, omega: float = TWO_PI / 40.0, height: float = 0.5) -> Setpoint:
+    """x_d = [0.5 sin(w t), sin(w t) cos(w t), h] with analytic velocity and acceleration."""
+    s, c = math.sin(omega * t), math.cos(omega * t)
+    s2, c2 = math.sin(2.0 * omega * t), math.cos(2.0 * omega * t)
+    return Setpoint(
+        "position",
+        position_m=(0.5 * s, 0.5 * s2, height),
+        velocity_mps=(0.5 * omega * c, omega * c2, 0.0),
+        acceleration_mps2=(-0.5 * omega * omega * s, -2.0 * omega * omega * s2, 0.0),
+        yaw_rad=0.0,
+    )
+
+
+def hover(position=(0.0, 0.0, 0.5)) -> Callable[[float], Setpoint]:
+    sp = Setpoint.hover(tuple(position))
+    return lambda t: sp
+
+
+def paper_sinusoid(t: float) -> float:
+    """The paper's sinusoidal disturbance (read as m/s^2, SPEC 9)."""
+    return 0.05 * (math.sin(8 * math.pi * t) + math.sin(2.5 * math.pi * (t - 3))
+                   + 1.5 * math.sin(2 * math.pi * (t + 7)) + 2 * math.sin(0.4 * math.pi * (t - 9))
+                   + math.sin(0.2 * math.pi * t) + 0.5 * math.sin(0.08 * math.pi * (t + 1))
+                   + math.sin(0.07 * math.pi * (t + 1.5)) + 0.5 * math.sin(0.05 * math.pi * (t + 2))
+                   + 4.0)
+
+
+def sinusoidal_force(mass_kg: float) -> Callable[[float], Sequence[float]]:
+    """External force [N] giving the paper's disturbance acceleration on x, y and z."""
+    def force(t: float):
+        f = mass_kg * paper_sinusoid(t)
+        return (f, f, f)
+    return force
+
+
+def constant_force(force_n: Sequence[float]) -> Callable[[float], Sequence[float]]:
+    force = tuple(float(v) for v in force_n)
+    return lambda t: force
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of white Gaussian measurement noise per signal [SI]."""
+
+    position_m: float = 0.0
+    velocity_mps: float = 0.0
+    angle_rad: float = 0.0
+    gyro_radps: float = 0.0
+
+    @staticmethod
+    def crazyflie() -> "SensorNoise":
+        """Realistic Crazyflie levels (SPEC 9): ~1 mm, ~7 mm/s, ~0.004 rad(/s)."""
+        return SensorNoise(position_m=1e-3, velocity_mps=7e-3, angle_rad=4e-3, gyro_radps=4e-3)
+
+
+# ---- one flight ----------------------------------------------------------------------------
+
+@dataclass
+class Flight:
+    """Time histories of one closed-loop flight (row k = after tick k, t = k dt)."""
+
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    eta: np.ndarray
+    omega: np.ndarray
+    setpoint_position: np.ndarray
+    setpoint_yaw: np.ndarray
+    motor: np.ndarray
+    thrust: np.ndarray
+    torque: np.ndarray
+    dhat1: np.ndarray
+    dhat2: np.ndarray
+    d1_true: np.ndarray
+    d2_true: np.ndarray
+    eta_cmd: np.ndarray
+    status: np.ndarray
+    measurements: np.ndarray = field(repr=False, default=None)
+    setpoints: np.ndarray = field(repr=False, default=None)
+
+    def position_error(self) -> np.ndarray:
+        return self.setpoint_position - self.position
+
+    def rms_position_error(self, start_s: float = 0.0) -> np.ndarray:
+        """RMS of x_d - x per axis over t >= start_s [m]."""
+        sel = self.t >= start_s
+        return np.sqrt(np.mean(self.position_error()[sel] ** 2, axis=0))
+
+    def rms_attitude(self, start_s: float = 0.0, against: str = "command") -> np.ndarray:
+        """RMS of the attitude error per axis [rad], against the raw command or zero."""
+        sel = self.t >= start_s
+        ref = self.eta_cmd[sel] if against == "command" else 0.0
+        err = ref - self.eta[sel]
+        err[:, 2] = (err[:, 2] + math.pi) % TWO_PI - math.pi
+        return np.sqrt(np.mean(err ** 2, axis=0))
+
+
+def fly(params: Params,
+        plant_params: PlantParams,
+        duration_s: float,
+        setpoint_fn: Callable[[float], Setpoint],
+        force_fn: Optional[Callable[[float], Sequence[float]]] = None,
+        torque_fn: Optional[Callable[[float], Sequence[float]]] = None,
+        wind_fn: Optional[Callable[[float], Sequence[float]]] = None,
+        start_position=None,
+        start_velocity=(0.0, 0.0, 0.0),
+        start_eta=(0.0, 0.0, 0.0),
+        start_on_setpoint: bool = True,  # else at rest at start_position or the origin
+        record_inputs: bool = False,
+        controller: Optional[Controller] = None,
+        state_rate_hz: Optional[float] = None,
+        noise: Optional["SensorNoise"] = None,
+        seed: int = 0) -> Flight:
+    """Fly the C controller on the plant for ``duration_s`` at params.tick_rate_hz.
+
+    The plant starts at ``start_position`` (default: the first setpoint when
+    ``start_on_setpoint``, else the origin), hovering on its rotors. With ``record_inputs``
+    the exact measurement/setpoint structs fed to the controller are kept (for lockstep
+    comparisons against the reference model).
+
+    ``state_rate_hz`` samples position, velocity and attitude at that rate and holds them
+    (the Crazyflie's Kalman filter updates them at 100 Hz; the gyro is fresh every tick).
+    ``noise`` adds white Gaussian noise per signal from a generator seeded with ``seed``.
+    """
+    if not duration_s > 0:
+        raise ValueError(f"duration_s: must be > 0, got {duration_s}")
+    dt = 1.0 / params.tick_rate_hz
+    n = int(round(duration_s / dt))
+    plant = Plant(plant_params, dt=dt)
+    sp0 = setpoint_fn(0.0)
+    if start_position is None:
+        start_position = sp0.position_m if start_on_setpoint else (0.0, 0.0, 0.0)
+        if start_on_setpoint:
+            start_velocity = sp0.velocity_mps  # on the trajectory: position and velocity
+    plant.reset(p=start_position, v=start_velocity, eta=start_eta)
+    ctrl = controller if controller is not None else Controller(params)
+
+    zero3 = (0.0, 0.0, 0.0)
+    cols3 = ("position", "velocity", "eta", "omega", "setpoint_position", "torque", "dhat1",
+             "dhat2", "d1_true", "d2_true", "eta_cmd")
+    rec: Dict[str, np.ndarray] = {name: np.zeros((n, 3)) for name in cols3}
+    rec["motor"] = np.zeros((n, 4))
+    rec["thrust"] = np.zeros(n)
+    rec["setpoint_yaw"] = np.zeros(n)
+    rec["status"] = np.zeros(n, dtype=np.int32)
+    from .core import MEASUREMENT_DTYPE, SETPOINT_DTYPE  # local: keeps the module light
+    meas_log = np.zeros(n, dtype=MEASUREMENT_DTYPE) if record_inputs else None
+    sp_log = np.zeros(n, dtype=SETPOINT_DTYPE) if record_inputs else None
+
+    meas = Measurement()
+    live = ctrl.output_view()
+    rng = np.random.default_rng(seed)
+    hold_ticks = 1 if state_rate_hz is None else max(1, int(round(1.0 / (state_rate_hz * dt))))
+    for k in range(n):
+        t = k * dt
+        tick = k + 1  # the firmware's stabilizerStep starts at 1
+        if k % hold_ticks == 0:
+            meas.position_m = plant.p
+            meas.velocity_mps = plant.v
+            meas.eta_rad = plant.eta
+            if noise is not None:
+                meas.position_m = meas.position_m + rng.normal(0.0, noise.position_m, 3)
+                meas.velocity_mps = meas.velocity_mps + rng.normal(0.0, noise.velocity_mps, 3)
+                meas.eta_rad = meas.eta_rad + rng.normal(0.0, noise.angle_rad, 3)
+        meas.gyro_radps = plant.omega
+        if noise is not None:
+            meas.gyro_radps = meas.gyro_radps + rng.normal(0.0, noise.gyro_radps, 3)
+        sp = setpoint_fn(t)
+        ctrl.step(meas, sp, tick, check=False, copy=False)
+        out = live
+        force = force_fn(t) if force_fn else zero3
+        torque = torque_fn(t) if torque_fn else zero3
+        wind = wind_fn(t) if wind_fn else zero3
+        if record_inputs:
+            meas_log[k] = np.frombuffer(_struct_bytes(ctrl._meas), dtype=MEASUREMENT_DTYPE)[0]
+            sp_log[k] = np.frombuffer(_struct_bytes(ctrl._sp), dtype=SETPOINT_DTYPE)[0]
+        motor = out["motor"]
+        plant.step(motor, force_ext_world=force, torque_ext_body=torque, wind_world=wind)
+        # truth at the end of the interval, with the inputs held over it
+        rec["d1_true"][k] = plant.d1_true()
+        rec["d2_true"][k] = plant.d2_true()
+        rec["position"][k] = plant.p
+        rec["velocity"][k] = plant.v
+        rec["eta"][k] = plant.eta
+        rec["omega"][k] = plant.omega
+        rec["setpoint_position"][k] = sp.position_m
+        rec["setpoint_yaw"][k] = sp.yaw_rad
+        rec["motor"][k] = motor
+        rec["thrust"][k] = out["thrust_n"]
+        rec["torque"][k] = out["torque_nm"]
+        rec["dhat1"][k] = out["dhat1_mps2"]
+        rec["dhat2"][k] = out["dhat2_radps2"]
+        rec["eta_cmd"][k] = out["eta_cmd_rad"]
+        rec["status"][k] = out["status"]
+    t_axis = (np.arange(n) + 1) * dt
+    return Flight(t=t_axis, measurements=meas_log, setpoints=sp_log, **rec)
+
+
+def _struct_bytes(cdata) -> bytes:
+    from .core import ffi
+    return bytes(ffi.buffer(cdata))
+
+
+# ---- the embedded default run (hgdo-sim) ---------------------------------------------------
+
+DEFAULT_DURATION_S = 40.0
+
+
+def default_cases(eps: float = 0.01) -> Dict[str, Params]:
+    base = Params.preset("paper")
+    return {f"HGDO eps={eps:g}": base.replace(eps1=eps, eps2=eps),
+            "SMC only": base.replace(observer="off")}
+
+
+def run_default(duration_s: float = DEFAULT_DURATION_S, eps: float = 0.01,
+                out_dir: pathlib.Path = pathlib.Path("results"), plot: bool = True,
+                stream=sys.stdout) -> Dict[str, Flight]:
+    plant_params = PlantParams.paper()
+    flights = {}
+    for name, params in default_cases(eps).items():
+        t0 = time.perf_counter()
+        flights[name] = fly(params, plant_params, duration_s, lemniscate,
+                            force_fn=sinusoidal_force(plant_params.mass))
+        wall = time.perf_counter() - t0
+        print(f"  flew {name:<16s} {duration_s:g} s at 1 kHz in {wall:.2f} s wall", file=stream)
+    print(file=stream)
+    print(rms_table(flights), file=stream)
+    if plot:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        path = out_dir / "default_lemniscate.png"
+        plot_flights(flights, path)
+        print(f"\nfigure: {path}", file=stream)
+    return flights
+
+
+def rms_table(flights: Dict[str, Flight]) -> str:
+    """RMS position error [mm] and attitude error against the command [deg] per flight."""
+    head = (f"{'controller':<18s} {'x [mm]':>8s} {'y [mm]':>8s} {'z [mm]':>8s} "
+            f"{'phi [deg]':>10s} {'theta [deg]':>12s} {'psi [deg]':>10s}")
+    lines = ["RMS tracking error (lemniscate, paper's sinusoidal disturbance, "
+             "vs command for angles)", head, "-" * len(head)]
+    for name, f in flights.items():
+        pos = f.rms_position_error() * 1e3
+        att = np.degrees(f.rms_attitude(against="command"))
+        lines.append(f"{name:<18s} {pos[0]:8.2f} {pos[1]:8.2f} {pos[2]:8.2f} "
+                     f"{att[0]:10.3f} {att[1]:12.3f} {att[2]:10.3f}")
+    return "\n".join(lines)
+
+
+def plot_flights(flights: Dict[str, Flight], path: pathlib.Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    first = next(iter(flights.values()))
+    ax = axes[0, 0]
+    ax.plot(first.setpoint_position[:, 0], first.setpoint_position[:, 1], "k--", lw=1,
+            label="desired")
+    for name, f in flights.items():
+        ax.plot(f.position[:, 0], f.position[:, 1], lw=1, label=name)
+    ax.set(xlabel="x [m]", ylabel="y [m]", title="trajectory, top view")
+    ax.axis("equal")
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    for name, f in flights.items():
+        ax.plot(f.t, np.linalg.norm(f.position_error(), axis=1) * 1e3, lw=1, label=name)
+    ax.set(xlabel="t [s]", ylabel="|x_d - x| [mm]", title="position error")
+    ax.legend(fontsize=8)
+    ax = axes[1, 0]
+    ax.plot(first.t, first.d1_true[:, 0], "k", lw=1.5, label="true d1_x")
+    for name, f in flights.items():
+        if "SMC" not in name:
+            ax.plot(f.t, f.dhat1[:, 0], lw=1, label=f"estimate, {name}")
+    ax.set(xlabel="t [s]", ylabel="[m/s^2]", title="translational disturbance, x")
+    ax.legend(fontsize=8)
+    ax = axes[1, 1]
+    for name, f in flights.items():
+        ax.plot(f.t, np.degrees(f.eta[:, 0]), lw=1, label=f"phi, {name}")
+        ax.plot(f.t, np.degrees(f.eta[:, 1]), lw=1, label=f"theta, {name}")
+    ax.set(xlabel="t [s]", ylabel="[deg]", title="attitude")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="hgdo-sim",
+        description="Fly the hgdo C controller in simulation. Without arguments: the paper's "
+                    "lemniscate with its sinusoidal disturbance, HGDO vs SMC only.")
+    ap.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,
+                    help="flight length [s] (default 40)")
+    ap.add_argument("--eps", type=float, default=0.01, help="HGDO eps for both loops [s]")
+    ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results"),
+                    help="folder for figures (default ./results)")
+    ap.add_argument("--no-plot", action="store_true", help="print the table only")
+    args = ap.parse_args(argv)
+    if not (args.duration > 0 and math.isfinite(args.duration)):
+        ap.error(f"--duration must be a positive number of seconds, got {args.duration}")
+    try:
+        run_default(args.duration, args.eps, args.out, plot=not args.no_plot)
+    except ParamError as exc:
+        ap.error(f"invalid parameter {exc}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+_ = dataclasses

@@ -78,13 +78,17 @@ SETPOINT_DTYPE = _dtype_of(ffi.typeof("hgdo_setpoint_t"))
 OUTPUT_DTYPE = _dtype_of(ffi.typeof("hgdo_output_t"))
 
 
-def check_layout() -> None:
-    """Compare the struct sizes compiled into the core with the bindings' view; raise on any
-    difference (a stale extension or a header edited without a rebuild)."""
+def check_layout(library_sizes: Optional[dict] = None,
+                 library_version: Optional[int] = None) -> None:
+    """Compare the struct sizes compiled into the core with the bindings' view; raise
+    ImportError on any difference (a stale extension, a header edited without a rebuild).
+
+    ``library_sizes``/``library_version`` replace what the library reports (for tests).
+    """
     problems = []
-    if lib.hgdo_layout_version() != lib.HGDO_LAYOUT_VERSION:
-        problems.append(f"layout version: library {lib.hgdo_layout_version()}, "
-                        f"header {lib.HGDO_LAYOUT_VERSION}")
+    version = lib.hgdo_layout_version() if library_version is None else library_version
+    if version != lib.HGDO_LAYOUT_VERSION:
+        problems.append(f"layout version: library {version}, header {lib.HGDO_LAYOUT_VERSION}")
     expected = {
         lib.HGDO_STRUCT_PARAMS: "hgdo_params_t",
         lib.HGDO_STRUCT_MEASUREMENT: "hgdo_measurement_t",
@@ -93,7 +97,8 @@ def check_layout() -> None:
         lib.HGDO_STRUCT_CONTROLLER: "hgdo_controller_t",
     }
     for which, cname in expected.items():
-        in_lib = lib.hgdo_struct_size(which)
+        in_lib = (lib.hgdo_struct_size(which) if library_sizes is None
+                  else library_sizes.get(cname, lib.hgdo_struct_size(which)))
         in_ffi = ffi.sizeof(cname)
         if in_lib != in_ffi:
             problems.append(f"sizeof({cname}): library {in_lib}, bindings {in_ffi}")

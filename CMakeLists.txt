@@ -76,3 +76,8 @@ foreach(test_src ${HGDO_C_TESTS})
   target_link_libraries(${test_name} PRIVATE hgdo_static)
   add_test(NAME ${test_name} COMMAND ${test_name})
 endforeach()
+
+# Host microbenchmark (prints figures; not a test).
+add_executable(bench_step bench/bench_step.c)
+target_compile_options(bench_step PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS} -O2)
+target_link_libraries(bench_step PRIVATE hgdo_static)

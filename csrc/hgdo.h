@@ -29,7 +29,7 @@ extern "C" {
 /* HGDO_CDEF_BEGIN */
 
 /* Layout version: bump whenever a public struct changes (checked by the bindings). */
-enum { HGDO_LAYOUT_VERSION = 1 };
+enum { HGDO_LAYOUT_VERSION = 2 };
 
 /** Status codes returned by every function (0 = success, negative = error). */
 enum {
@@ -204,7 +204,6 @@ typedef struct {
     hgdo_observer_coef_t obs1;    /**< position observer at the outer dt */
     hgdo_observer_coef_t obs2;    /**< attitude observer at the inner dt */
     hgdo_ref_coef_t ref;          /**< reference filter at the inner dt */
-    float inv_mass;               /**< 1/m [1/kg] */
     float inv_inertia[3];         /**< 1/J [1/(kg m^2)] */
     float f2_coef[3];             /**< (Jy-Jz)/Jx, (Jz-Jx)/Jy, (Jx-Jy)/Jz */
     float inv_mu1[3];             /**< 1/mu1 */
@@ -215,7 +214,6 @@ typedef struct {
     float inv_4kappa;             /**< 1/(4 kappa) [1/m] */
     float lag_end;                /**< motor model: exp(-dt_inner/tau), 0 if tau = 0 */
     float lag_mean;               /**< motor model: interval mean weight tau/dt (1 - lag_end) */
-    float inv_outer_samples;      /**< 1/(inner ticks per outer interval) */
     int32_t ticks_per_outer;      /**< tick_rate/outer_rate */
     int32_t ticks_per_inner;      /**< tick_rate/inner_rate */
 } hgdo_derived_t;

@@ -220,7 +220,6 @@ static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
         return status;
     }
     const float *j = p->inertia_kgm2;
-    d->inv_mass = 1.0f / p->mass_kg;
     for (int i = 0; i < 3; i++) {
         d->inv_inertia[i] = 1.0f / j[i];
         d->inv_mu1[i] = 1.0f / p->mu1[i];
@@ -245,7 +244,6 @@ static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
     }
     d->ticks_per_outer = p->tick_rate_hz / p->outer_rate_hz;
     d->ticks_per_inner = p->tick_rate_hz / p->inner_rate_hz;
-    d->inv_outer_samples = (float)p->outer_rate_hz / (float)p->inner_rate_hz;
     return HGDO_OK;
 }
 
@@ -350,11 +348,12 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     if (on_grid) {
         float w1[3] = {0.0f, 0.0f, c->params.gravity_mps2};
         if (c->accel_count > 0) {
-            float inv_n = (c->accel_count * c->params.outer_rate_hz == c->params.inner_rate_hz)
-                              ? d->inv_outer_samples
-                              : 1.0f / (float)c->accel_count;
+            /* a true division, not a multiplication by the rounded 1/n: float32(0.2) is
+               1.5e-8 high, a bias of 1.5e-7 m/s^2 on g that HGDO + SMC (an integrator while the
+               plant is slow) would accumulate */
+            float n = (float)c->accel_count;
             for (int i = 0; i < 3; i++) {
-                w1[i] -= c->accel_sum_mps2[i] * inv_n;
+                w1[i] -= c->accel_sum_mps2[i] / n;
             }
         }
         hgdo_observer_update(&c->obs1, &d->obs1, m->velocity_mps, w1);
@@ -433,7 +432,9 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     }
     float b[3];
     hgdo_thrust_direction(m->eta_rad, b);
-    float accel = c->applied_thrust_n * d->inv_mass;
+    /* T/m by division: T = m |u| upstream, and float32(1/m) is 4.5e-8 off for m = 0.028, a
+       constant bias on g - T/m that the observer-controller integrator would accumulate */
+    float accel = c->applied_thrust_n / p->mass_kg;
     for (int i = 0; i < 3; i++) {
         c->accel_sum_mps2[i] += b[i] * accel;
     }

@@ -46,6 +46,14 @@ def test_checker_rejects_double_precision(tmp_path, body, symbol):
 
 
 @needs_toolchain
+def test_checker_rejects_static_state(tmp_path):
+    lib = archive_of(tmp_path, "state", "static float last;\nfloat f(float x) "
+                                        "{ float y = last; last = x; return y; }\n")
+    result = run_check(lib)
+    assert result.returncode == 1 and "no static state" in result.stdout, result.stdout
+
+
+@needs_toolchain
 def test_checker_accepts_float_code(tmp_path):
     lib = archive_of(tmp_path, "good", "#include <math.h>\nfloat f(float x) "
                                        "{ return sinf(x) * 1.1f + sqrtf(x); }\n")

@@ -31,6 +31,8 @@ def main() -> int:
     ap.add_argument("--nm", default="arm-none-eabi-nm")
     ap.add_argument("--size", default="arm-none-eabi-size")
     ap.add_argument("--stack-dir", type=pathlib.Path, help="folder searched for .su files")
+    ap.add_argument("--allow-data", action="store_true",
+                    help="do not fail on .data/.bss (for archives that are not the core)")
     ap.add_argument("archive", type=pathlib.Path)
     args = ap.parse_args()
 
@@ -50,6 +52,8 @@ def main() -> int:
                           text=True).stdout
     print("size (bytes):")
     print(size.rstrip())
+    totals = size.strip().splitlines()[-1].split()
+    data_bytes, bss_bytes = int(totals[1]), int(totals[2])
 
     if args.stack_dir:
         frames = []
@@ -62,11 +66,22 @@ def main() -> int:
         for nbytes, name, kind in frames[:8]:
             print(f"  {nbytes:5d}  {name}  {kind}")
 
+    failed = False
     if bad:
         print(f"FAIL: double-precision helpers referenced: {' '.join(bad)}")
-        return 1
-    print("OK: no double-precision helper referenced")
-    return 0
+        failed = True
+    else:
+        print("OK: no double-precision helper referenced")
+    if args.allow_data:
+        pass
+    elif data_bytes or bss_bytes:
+        # the core keeps all state in caller-owned structs: any .data/.bss is a mutable static
+        print(f"FAIL: .data {data_bytes} B / .bss {bss_bytes} B: the core must hold no static "
+              "state")
+        failed = True
+    else:
+        print("OK: no .data/.bss (no mutable statics)")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -655,12 +655,8 @@ class ReferenceController:
             self.accel_sum = [0.0, 0.0, 0.0]
             self.accel_count = 0
         dhat = self.obs1.dhat
-        if cfg.observer_on:
-            dhat_law, clamped = clamp_estimate(dhat, cfg.dhat1_limit)
-            if clamped:
-                flags |= F_DHAT_CLAMP
-        else:
-            dhat_law = [0.0, 0.0, 0.0]
+        dhat_law, law_flags = self._law_estimate(dhat, cfg.dhat1_limit)
+        flags |= law_flags
         s1, u1, eta_cmd, thrust, smc_flags = position_smc(cfg, pos, vel, sp_pos, sp_vel, sp_acc,
                                                           sp_yaw, dhat_law)
         self.eta_cmd = eta_cmd
@@ -673,23 +669,26 @@ class ReferenceController:
         out["thrust_cmd_n"] = thrust
         return flags | smc_flags
 
+    def _law_estimate(self, dhat, limit: float):
+        """The estimate the control law uses: 0 with the observer off, else clamped."""
+        if not self.cfg.observer_on:
+            return [0.0, 0.0, 0.0], 0
+        dhat_law, clamped = clamp_estimate(dhat, limit)
+        return dhat_law, (F_DHAT_CLAMP if clamped else 0)
+
     def _inner(self, eta, gyro) -> int:
         """Inner tick (SPEC 6): x4, HGDO2, reference filter, SMC2, mixer, motor model."""
         cfg, out = self.cfg, self.out
         flags = F_INNER
         x4 = euler_rates(eta, gyro)
         # w2 = -f2(x4) - u2_app over the interval that ends now (x4 and torque of its start)
-        gyro_prev = f2(cfg.f2_coef, self.obs2.x_prev)
-        w2 = [-gyro_prev[i] - self.applied_torque[i] / cfg.inertia[i] for i in range(3)]
+        f2_prev = f2(cfg.f2_coef, self.obs2.x_prev)
+        w2 = [-f2_prev[i] - self.applied_torque[i] / cfg.inertia[i] for i in range(3)]
         self.obs2.update(x4, w2)
         ref, ref_dot, ref_ddot = self.ref.step(self.eta_cmd)
         dhat = self.obs2.dhat
-        if cfg.observer_on:
-            dhat_law, clamped = clamp_estimate(dhat, cfg.dhat2_limit)
-            if clamped:
-                flags |= F_DHAT_CLAMP
-        else:
-            dhat_law = [0.0, 0.0, 0.0]
+        dhat_law, law_flags = self._law_estimate(dhat, cfg.dhat2_limit)
+        flags |= law_flags
         s2, torque_cmd = attitude_smc(cfg, eta, x4, ref, ref_dot, ref_ddot, dhat_law)
         if cfg.mixer_plus:
             motor, thrust_app, torque_app, mix_flags = mix_plus(

@@ -43,6 +43,22 @@ if(CMAKE_CROSSCOMPILING)
     DEPENDS hgdo_m4
     COMMENT "Checking the Cortex-M4 core for double-precision helpers"
     VERBATIM)
+  # The firmware adapter against the project's declarations of the firmware types (the real
+  # firmware build is documented in firmware_patch/README.md). It keeps static state by design.
+  add_library(hgdo_adapter_m4 STATIC firmware_patch/src/hgdo_adapter.c)
+  target_include_directories(hgdo_adapter_m4 PRIVATE csrc firmware_patch/src
+    firmware_patch/host/include firmware_patch/host/target_stubs)
+  target_compile_options(hgdo_adapter_m4 PRIVATE ${HGDO_M4_FLAGS} ${HGDO_WARNINGS}
+    ${HGDO_FP_FLAGS} -fno-strict-aliasing -fstack-usage -ffunction-sections -fdata-sections)
+  target_compile_definitions(hgdo_adapter_m4 PRIVATE CRAZYFLIE_FW)
+  set_target_properties(hgdo_adapter_m4 PROPERTIES C_STANDARD 11 C_EXTENSIONS ON)
+  add_custom_target(check_adapter_m4 ALL
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_SOURCE_DIR}/tools/check_target_object.py
+            --nm ${CMAKE_NM} --size ${HGDO_SIZE_TOOL} --allow-data
+            $<TARGET_FILE:hgdo_adapter_m4>
+    DEPENDS hgdo_adapter_m4
+    COMMENT "Checking the Cortex-M4 firmware adapter for double-precision helpers"
+    VERBATIM)
   return()
 endif()
 
@@ -66,6 +82,15 @@ foreach(lib hgdo hgdo_static)
   target_link_libraries(${lib} PUBLIC m)
   target_link_options(${lib} PUBLIC ${HGDO_SAN_FLAGS})
 endforeach()
+
+# The firmware adapter on the host declarations, with every warning as an error (the Python
+# extension that runs it compiles it with fewer checks).
+add_library(hgdo_adapter_host OBJECT firmware_patch/src/hgdo_adapter.c
+  firmware_patch/host/hgdo_host_clock.c)
+target_include_directories(hgdo_adapter_host PRIVATE csrc firmware_patch/src
+  firmware_patch/host/include)
+target_compile_options(hgdo_adapter_host PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS}
+  ${HGDO_SAN_FLAGS})
 
 enable_testing()
 file(GLOB HGDO_C_TESTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/c/test_*.c)

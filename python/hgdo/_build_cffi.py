@@ -1,10 +1,11 @@
-"""cffi build script: compiles the C core into the extension module hgdo._hgdo_cffi.
+"""cffi build script: compiles the C core into hgdo._hgdo_cffi, and the firmware adapter (on the
+project's host declarations of the firmware types) with the core into hgdo._hgdo_fw_cffi.
 
-API mode, not ABI mode: the C compiler sees hgdo.h when it builds the module, so every struct
-the bindings touch has the layout the core was compiled with (cffi verifies each declared field
-offset and struct size at build and load time). ABI mode would dlopen a library and trust the
-cdef, which corrupts memory silently when the two drift. The cdef is not written by hand: it
-is the block between the HGDO_CDEF markers of csrc/hgdo.h, the header the core itself uses.
+API mode, not ABI mode: the C compiler sees the headers when it builds each module, so every
+struct the bindings touch has the layout the C was compiled with (cffi verifies each declared
+field offset and struct size when the module loads). ABI mode would dlopen a library and trust
+the cdef, which corrupts memory silently when the two drift. No cdef is written by hand: each
+is the marked block of the header the C itself includes.
 """
 import pathlib
 import re
@@ -12,36 +13,67 @@ import re
 from cffi import FFI
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-CSRC = ROOT / "csrc"
-HEADER = CSRC / "hgdo.h"
-CORE_SOURCES = ["hgdo_controller.c", "hgdo_observer.c", "hgdo_smc.c", "hgdo_mixer.c"]
+CORE_HEADER = ROOT / "csrc" / "hgdo.h"
+CORE_SOURCES = ["csrc/hgdo_controller.c", "csrc/hgdo_observer.c", "csrc/hgdo_smc.c",
+                "csrc/hgdo_mixer.c"]
+FW_HEADERS = [ROOT / "firmware_patch/host/include/stabilizer_types.h",
+              ROOT / "firmware_patch/host/include/param.h",
+              ROOT / "firmware_patch/host/include/log.h",
+              ROOT / "firmware_patch/host/include/controller.h",
+              ROOT / "firmware_patch/src/hgdo_adapter.h"]
+FW_SOURCES = ["firmware_patch/src/hgdo_adapter.c", "firmware_patch/host/hgdo_host_clock.c"]
 # Same floating-point contract as the CMake and firmware builds: no contraction into FMA, no
 # errno from libm, float32 throughout.
 COMPILE_ARGS = ["-std=c11", "-O2", "-ffp-contract=off", "-fno-math-errno", "-Wall",
                 "-Wdouble-promotion", "-Werror=double-promotion"]
 
 
-def cdef_from_header(text: str) -> str:
-    """The cffi declarations: the marked block of hgdo.h without comments."""
-    match = re.search(r"/\* HGDO_CDEF_BEGIN \*/(.*)/\* HGDO_CDEF_END \*/", text, re.S)
+def marked_block(path: pathlib.Path, tag: str) -> str:
+    """The declarations between /* <tag>_BEGIN */ and /* <tag>_END */, without comments."""
+    text = path.read_text()
+    match = re.search(rf"/\* {tag}_BEGIN \*/(.*)/\* {tag}_END \*/", text, re.S)
     if match is None:
-        raise RuntimeError(f"{HEADER}: HGDO_CDEF_BEGIN/END markers not found")
+        raise RuntimeError(f"{path}: {tag}_BEGIN/END markers not found")
     block = re.sub(r"/\*.*?\*/", "", match.group(1), flags=re.S)
     return re.sub(r"//[^\n]*", "", block)
 
 
 ffibuilder = FFI()
-ffibuilder.cdef(cdef_from_header(HEADER.read_text()))
+ffibuilder.cdef(marked_block(CORE_HEADER, "HGDO_CDEF"))
 ffibuilder.set_source(
     "hgdo._hgdo_cffi",
     '#include "hgdo.h"',
     # relative to the project root, where setuptools runs this script (it rejects absolute
     # source paths in a wheel build)
-    sources=[f"csrc/{name}" for name in CORE_SOURCES],
+    sources=CORE_SOURCES,
     include_dirs=["csrc"],
+    extra_compile_args=COMPILE_ARGS,
+    libraries=["m"],
+)
+
+fw_ffibuilder = FFI()
+fw_ffibuilder.cdef(marked_block(CORE_HEADER, "HGDO_CDEF")
+                   + "".join(marked_block(h, "HGDO_FW_CDEF") for h in FW_HEADERS)
+                   + """
+const hgdo_host_param_t *hgdo_host_param_table_hgdo(void);
+const hgdo_host_log_t *hgdo_host_log_table_hgdo(void);
+""")
+fw_ffibuilder.set_source(
+    "hgdo._hgdo_fw_cffi",
+    """
+#include "controller.h"
+#include "param.h"
+#include "log.h"
+#include "hgdo_adapter.h"
+const hgdo_host_param_t *hgdo_host_param_table_hgdo(void);
+const hgdo_host_log_t *hgdo_host_log_table_hgdo(void);
+""",
+    sources=FW_SOURCES + CORE_SOURCES,
+    include_dirs=["firmware_patch/host/include", "firmware_patch/src", "csrc"],
     extra_compile_args=COMPILE_ARGS,
     libraries=["m"],
 )
 
 if __name__ == "__main__":
     ffibuilder.compile(verbose=True)
+    fw_ffibuilder.compile(verbose=True)

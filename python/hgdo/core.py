@@ -11,7 +11,7 @@ safe output the core applied is attached as ``.output``).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
@@ -407,5 +407,3 @@ __all__ = [
     "setpoint_array", "preset_params", "validate", "MEASUREMENT_DTYPE", "SETPOINT_DTYPE",
     "OUTPUT_DTYPE", "FLAGS", "MODES",
 ]
-
-_ = field  # dataclasses.field is re-exported for subclasses of Setpoint/Measurement

@@ -10,7 +10,6 @@ disturbance, HGDO (eps = 0.01) against SMC only, prints an RMS table and writes 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import pathlib
 import sys
@@ -126,7 +125,58 @@ class Flight:
         return np.sqrt(np.mean(err ** 2, axis=0))
 
 
-def fly(params: Params,
+class CoreDriver:
+    """Feeds the C core directly (hgdo.Controller): SI units, the core's own step."""
+
+    name = "core"
+
+    def __init__(self, params: Params, controller: Optional[Controller] = None):
+        self.ctrl = controller if controller is not None else Controller(params)
+        self.meas = Measurement()
+        self.output = self.ctrl.output_view()
+
+    def step(self, position, velocity, eta, gyro, acceleration, sp: Setpoint, tick: int):
+        """One tick; returns the normalised motor commands the vehicle gets."""
+        m = self.meas
+        m.position_m, m.velocity_mps, m.eta_rad, m.gyro_radps = position, velocity, eta, gyro
+        self.ctrl.step(m, sp, tick, check=False, copy=False)
+        return self.output["motor"]
+
+    def core_inputs(self):
+        """The measurement and setpoint structs the core saw on the last tick (bytes)."""
+        from .core import ffi
+        return bytes(ffi.buffer(self.ctrl._meas)), bytes(ffi.buffer(self.ctrl._sp))
+
+
+class FirmwareDriver:
+    """Feeds the firmware adapter (controllerOutOfTree) in firmware units, as stabilizer.c
+    does, and sends the vehicle what the firmware's power distribution would."""
+
+    name = "firmware"
+
+    def __init__(self, preset: str = "crazyflie", param_writes: Optional[dict] = None):
+        from . import firmware  # the adapter extension is only loaded when used
+        self.fw = firmware.FirmwareController(preset)
+        for key, value in (param_writes or {}).items():
+            self.fw.set_param(key, value)
+        self.fw.init()  # applies the writes, restarts the state (a controller switch)
+        self._firmware = firmware
+        self.output = None
+
+    def step(self, position, velocity, eta, gyro, acceleration, sp: Setpoint, tick: int):
+        fwm = self._firmware
+        fwm.fill_state(self.fw.state, self.fw.sensors, position, velocity, eta, gyro,
+                       acceleration)
+        fwm.fill_setpoint(self.fw.setpoint, sp)
+        self.fw.step(tick)
+        self.output = self.fw.core_output()
+        return self.fw.motor_commands()
+
+    def core_inputs(self):
+        return (self.fw.core_measurement().tobytes(), self.fw.core_setpoint().tobytes())
+
+
+def fly(params: Optional[Params],
         plant_params: PlantParams,
         duration_s: float,
         setpoint_fn: Callable[[float], Setpoint],
@@ -140,14 +190,17 @@ def fly(params: Params,
         record_inputs: bool = False,
         controller: Optional[Controller] = None,
         state_rate_hz: Optional[float] = None,
-        noise: Optional["SensorNoise"] = None,
-        seed: int = 0) -> Flight:
-    """Fly the C controller on the plant for ``duration_s`` at params.tick_rate_hz.
+        noise: Optional[SensorNoise] = None,
+        seed: int = 0,
+        driver=None) -> Flight:
+    """Fly the controller on the plant for ``duration_s`` at 1 kHz.
 
+    The controller is the C core (``params``, or an existing ``controller``) unless a
+    ``driver`` is given (``FirmwareDriver()`` flies the firmware adapter in firmware units).
     The plant starts at ``start_position`` (default: the first setpoint when
-    ``start_on_setpoint``, else the origin), hovering on its rotors. With ``record_inputs``
-    the exact measurement/setpoint structs fed to the controller are kept (for lockstep
-    comparisons against the reference model).
+    ``start_on_setpoint``, with its velocity, else the origin), hovering on its rotors. With
+    ``record_inputs`` the exact measurement/setpoint structs the core saw are kept (for
+    lockstep comparisons against the reference model).
 
     ``state_rate_hz`` samples position, velocity and attitude at that rate and holds them
     (the Crazyflie's Kalman filter updates them at 100 Hz; the gyro is fresh every tick).
@@ -155,7 +208,11 @@ def fly(params: Params,
     """
     if not duration_s > 0:
         raise ValueError(f"duration_s: must be > 0, got {duration_s}")
-    dt = 1.0 / params.tick_rate_hz
+    if driver is None:
+        driver = CoreDriver(params, controller)
+        if driver.ctrl.params.tick_rate_hz != 1000:
+            raise ValueError("fly() runs the firmware's 1 kHz loop: tick_rate_hz must be 1000")
+    dt = 1e-3  # the firmware's 1 kHz stabilizer loop
     n = int(round(duration_s / dt))
     plant = Plant(plant_params, dt=dt)
     sp0 = setpoint_fn(0.0)
@@ -164,7 +221,6 @@ def fly(params: Params,
         if start_on_setpoint:
             start_velocity = sp0.velocity_mps  # on the trajectory: position and velocity
     plant.reset(p=start_position, v=start_velocity, eta=start_eta)
-    ctrl = controller if controller is not None else Controller(params)
 
     zero3 = (0.0, 0.0, 0.0)
     cols3 = ("position", "velocity", "eta", "omega", "setpoint_position", "torque", "dhat1",
@@ -178,34 +234,31 @@ def fly(params: Params,
     meas_log = np.zeros(n, dtype=MEASUREMENT_DTYPE) if record_inputs else None
     sp_log = np.zeros(n, dtype=SETPOINT_DTYPE) if record_inputs else None
 
-    meas = Measurement()
-    live = ctrl.output_view()
     rng = np.random.default_rng(seed)
     hold_ticks = 1 if state_rate_hz is None else max(1, int(round(1.0 / (state_rate_hz * dt))))
+    position = velocity = eta = None
     for k in range(n):
         t = k * dt
         tick = k + 1  # the firmware's stabilizerStep starts at 1
         if k % hold_ticks == 0:
-            meas.position_m = plant.p
-            meas.velocity_mps = plant.v
-            meas.eta_rad = plant.eta
+            position, velocity, eta = plant.p, plant.v, plant.eta
             if noise is not None:
-                meas.position_m = meas.position_m + rng.normal(0.0, noise.position_m, 3)
-                meas.velocity_mps = meas.velocity_mps + rng.normal(0.0, noise.velocity_mps, 3)
-                meas.eta_rad = meas.eta_rad + rng.normal(0.0, noise.angle_rad, 3)
-        meas.gyro_radps = plant.omega
+                position = position + rng.normal(0.0, noise.position_m, 3)
+                velocity = velocity + rng.normal(0.0, noise.velocity_mps, 3)
+                eta = eta + rng.normal(0.0, noise.angle_rad, 3)
+        gyro = plant.omega
         if noise is not None:
-            meas.gyro_radps = meas.gyro_radps + rng.normal(0.0, noise.gyro_radps, 3)
+            gyro = gyro + rng.normal(0.0, noise.gyro_radps, 3)
         sp = setpoint_fn(t)
-        ctrl.step(meas, sp, tick, check=False, copy=False)
-        out = live
+        motor = driver.step(position, velocity, eta, gyro, plant.acceleration, sp, tick)
+        out = driver.output
+        if record_inputs:
+            meas_bytes, sp_bytes = driver.core_inputs()
+            meas_log[k] = np.frombuffer(meas_bytes, dtype=MEASUREMENT_DTYPE)[0]
+            sp_log[k] = np.frombuffer(sp_bytes, dtype=SETPOINT_DTYPE)[0]
         force = force_fn(t) if force_fn else zero3
         torque = torque_fn(t) if torque_fn else zero3
         wind = wind_fn(t) if wind_fn else zero3
-        if record_inputs:
-            meas_log[k] = np.frombuffer(_struct_bytes(ctrl._meas), dtype=MEASUREMENT_DTYPE)[0]
-            sp_log[k] = np.frombuffer(_struct_bytes(ctrl._sp), dtype=SETPOINT_DTYPE)[0]
-        motor = out["motor"]
         plant.step(motor, force_ext_world=force, torque_ext_body=torque, wind_world=wind)
         # truth at the end of the interval, with the inputs held over it
         rec["d1_true"][k] = plant.d1_true()
@@ -225,11 +278,6 @@ def fly(params: Params,
         rec["status"][k] = out["status"]
     t_axis = (np.arange(n) + 1) * dt
     return Flight(t=t_axis, measurements=meas_log, setpoints=sp_log, **rec)
-
-
-def _struct_bytes(cdata) -> bytes:
-    from .core import ffi
-    return bytes(ffi.buffer(cdata))
 
 
 # ---- the embedded default run (hgdo-sim) ---------------------------------------------------
@@ -339,5 +387,3 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
-
-_ = dataclasses

@@ -1,0 +1,1 @@
+../../../csrc/hgdo_controller.c

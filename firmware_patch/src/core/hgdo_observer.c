@@ -1,0 +1,1 @@
+../../../csrc/hgdo_observer.c

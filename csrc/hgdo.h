@@ -29,7 +29,7 @@ extern "C" {
 /* HGDO_CDEF_BEGIN */
 
 /* Layout version: bump whenever a public struct changes (checked by the bindings). */
-enum { HGDO_LAYOUT_VERSION = 2 };
+enum { HGDO_LAYOUT_VERSION = 3 };
 
 /** Status codes returned by every function (0 = success, negative = error). */
 enum {
@@ -41,10 +41,17 @@ enum {
     HGDO_ERR_DT = -5             /**< a step or rate gave dt <= 0 or a non-finite dt */
 };
 
-/** Disturbance estimator used by both loops (params.observer). */
+/** Disturbance estimator used by both loops (params.observer), time constant eps1/eps2. */
 enum {
-    HGDO_OBSERVER_OFF = 0,       /**< SMC only: dhat = 0 (the paper's "SMC" baseline) */
-    HGDO_OBSERVER_HGDO = 1       /**< high-gain disturbance observer, SPEC 3 */
+    HGDO_OBSERVER_OFF = 0,       /**< SMC only: dhat = 0 in the law (the paper's "SMC") */
+    HGDO_OBSERVER_HGDO = 1,      /**< high-gain disturbance observer, SPEC 3 */
+    HGDO_OBSERVER_UDE = 2,       /**< first-order UDE (SPEC 8), derivative-free state
+                                      z = x - tau dhat, consistent start (dhat(0) = 0) */
+    HGDO_OBSERVER_UDE_PAPER = 3, /**< the same UDE started at z(0) = 0, i.e. dhat(0) = x(0)/tau:
+                                      the start-up overshoot the paper shows */
+    HGDO_OBSERVER_ESO = 4        /**< extended-state observer with a second-order disturbance
+                                      model (estimates d and d'), triple pole at 1/eps: the
+                                      stand-in for the paper's Ref. [10] (not its equations) */
 };
 
 /** Observer discretisation (params.discretisation). */
@@ -172,17 +179,28 @@ typedef struct {
     uint32_t event_flags;         /**< HGDO_FLAG_* bits of this tick */
 } hgdo_output_t;
 
-/** Discrete first-order observer coefficients: dhat+ = a dhat + b w + c (x+ - x). */
+/** Discrete observer coefficients, derived once per loop from eps, dt and the kind. */
 typedef struct {
+    int32_t kind;                 /**< HGDO_OBSERVER_* */
     float a;                      /**< pole: exp(-dt/eps) (exact) or 1 - dt/eps (Euler) */
     float b;                      /**< input gain 1 - a, computed as -expm1(-dt/eps) */
     float c;                      /**< rate-increment gain (1 - a)/dt [1/s] */
+    float eps;                    /**< time constant tau = eps [s] */
+    float inv_eps;                /**< 1/eps [1/s] */
+    float ude_x_new;              /**< UDE: z+ = ude_x_new x+ + ude_x_old x + a z - ude_w w */
+    float ude_x_old;
+    float ude_w;                  /**< eps b [s] */
+    float dt;                     /**< sample time [s] */
+    float eso_l1, eso_l2, eso_l3; /**< ESO correction gains: 1 - p^3, 3(1-p)^2(1+p)/(2dt),
+                                       (1-p)^3/dt^2 with p = exp(-dt/eps) */
 } hgdo_observer_coef_t;
 
 /** State of one three-axis observer. */
 typedef struct {
     float dhat[3];                /**< current estimate [m/s^2] or [rad/s^2] */
     float x_prev[3];              /**< rate state x at the previous update */
+    float aux[3];                 /**< UDE: z = x - eps dhat; ESO: estimate of x */
+    float dhat_rate[3];           /**< ESO: estimate of d' */
     int32_t initialised;          /**< 0 until the first sample (consistent start, dhat = 0) */
 } hgdo_observer_t;
 
@@ -291,16 +309,22 @@ int32_t hgdo_run_batch(hgdo_controller_t *c, const hgdo_measurement_t *m,
 
 /* ---- module-level API (used by the composite step; exposed for tests and benchmarks) ---- */
 
-/** Coefficients of one observer; HGDO_ERR_DT if dt <= 0, HGDO_ERR_PARAM if eps <= 0. */
-int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, float eps_s, float dt_s, int32_t method);
+/**
+ * Coefficients of one observer of the given kind (HGDO_OBSERVER_*) and discretisation
+ * (HGDO_DISC_*, used by the HGDO; the UDE shares its exact pole, the ESO is discrete by
+ * construction). HGDO_ERR_DT if dt <= 0, HGDO_ERR_PARAM if eps <= 0 or a code is unknown.
+ */
+int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, int32_t kind, float eps_s, float dt_s,
+                           int32_t method);
 
 /** Reset to "no sample yet". */
 void hgdo_observer_reset(hgdo_observer_t *o);
 
 /**
  * Feed sample x (rate state now) and w (known model part, held over the interval that ends
- * now). The first call only stores x (dhat stays 0: consistent start). eq:gamma/eq:gammaDot in
- * the incremental form of SPEC 3: dhat+ = a dhat + b w + c (x - x_prev).
+ * now). The first call only stores x (dhat stays 0: consistent start; x(0)/eps for
+ * HGDO_OBSERVER_UDE_PAPER). HGDO: eq:gamma/eq:gammaDot in the incremental form of SPEC 3,
+ * dhat+ = a dhat + b w + c (x - x_prev); UDE and ESO: see hgdo_observer.c.
  */
 void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                           const float w[3]);

@@ -176,8 +176,8 @@ int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t messag
                  "must be finite and >= 0 (0 = no clamp)");
     HGDO_REQUIRE(hgdo_nonnegative(p->motor_tau_s), "motor_tau_s",
                  "must be finite and >= 0 (0 = off)");
-    HGDO_REQUIRE(p->observer == HGDO_OBSERVER_OFF || p->observer == HGDO_OBSERVER_HGDO,
-                 "observer", "unknown observer (0 off, 1 hgdo)");
+    HGDO_REQUIRE(p->observer >= HGDO_OBSERVER_OFF && p->observer <= HGDO_OBSERVER_ESO,
+                 "observer", "unknown observer (0 off, 1 hgdo, 2 ude, 3 ude_paper, 4 eso)");
     HGDO_REQUIRE(p->discretisation == HGDO_DISC_EXACT || p->discretisation == HGDO_DISC_EULER,
                  "discretisation", "unknown discretisation (0 exact, 1 euler)");
     HGDO_REQUIRE(p->mixer == HGDO_MIXER_X || p->mixer == HGDO_MIXER_PLUS_PAPER, "mixer",
@@ -209,9 +209,11 @@ static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
 {
     float dt_outer = 1.0f / (float)p->outer_rate_hz;
     float dt_inner = 1.0f / (float)p->inner_rate_hz;
-    int32_t status = hgdo_observer_coef(&d->obs1, p->eps1, dt_outer, p->discretisation);
+    int32_t status = hgdo_observer_coef(&d->obs1, p->observer, p->eps1, dt_outer,
+                                        p->discretisation);
     if (status == HGDO_OK) {
-        status = hgdo_observer_coef(&d->obs2, p->eps2, dt_inner, p->discretisation);
+        status = hgdo_observer_coef(&d->obs2, p->observer, p->eps2, dt_inner,
+                                    p->discretisation);
     }
     if (status == HGDO_OK) {
         status = hgdo_ref_coef(&d->ref, p->ref_wn_radps, dt_inner);

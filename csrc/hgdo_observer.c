@@ -1,6 +1,7 @@
 /*
- * hgdo_observer.c - the high-gain disturbance observer (paper eq:gamma, eq:gammaDot; SPEC 3)
- * and the attitude reference filter that supplies x3d' and x3d'' (SPEC 4).
+ * hgdo_observer.c - the high-gain disturbance observer (paper eq:gamma, eq:gammaDot; SPEC 3),
+ * the baselines of SPEC 8 (UDE, an extended-state observer), and the attitude reference
+ * filter that supplies x3d' and x3d'' (SPEC 4).
  *
  * Observer. Continuous form: dhat = gamma + x/eps, gamma' = -(gamma + x/eps)/eps + w/eps, i.e.
  * dhat is the residual x' + w through 1/(eps s + 1). Over one step with w held (zero-order
@@ -10,7 +11,8 @@
  */
 #include "hgdo_internal.h"
 
-int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, float eps_s, float dt_s, int32_t method)
+int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, int32_t kind, float eps_s, float dt_s,
+                           int32_t method)
 {
     if (k == 0) {
         return HGDO_ERR_NULL;
@@ -21,9 +23,13 @@ int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, float eps_s, float dt_s, int
     if (!(eps_s > 0.0f) || !hgdo_is_finite(eps_s)) {
         return HGDO_ERR_PARAM;
     }
+    if (kind < HGDO_OBSERVER_OFF || kind > HGDO_OBSERVER_ESO) {
+        return HGDO_ERR_PARAM;
+    }
     float ratio = dt_s / eps_s;
+    float exact_b = -expm1f(-ratio); /* 1 - exp(-dt/eps) without the cancellation */
     if (method == HGDO_DISC_EXACT) {
-        k->b = -expm1f(-ratio); /* 1 - a without the cancellation of 1 - exp(-r) */
+        k->b = exact_b;
         k->a = 1.0f - k->b;
     } else if (method == HGDO_DISC_EULER) {
         k->a = 1.0f - ratio;
@@ -31,7 +37,22 @@ int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, float eps_s, float dt_s, int
     } else {
         return HGDO_ERR_PARAM;
     }
+    k->kind = kind;
     k->c = k->b / dt_s;
+    k->eps = eps_s;
+    k->inv_eps = 1.0f / eps_s;
+    k->dt = dt_s;
+    /* UDE in its own state z = x - eps dhat: the HGDO recursion rewritten for z, so that the
+       consistently started UDE is the HGDO (SPEC 8) up to float32 rounding of (x - z)/eps */
+    float eps_c = eps_s * k->c;
+    k->ude_x_new = 1.0f - eps_c;
+    k->ude_x_old = eps_c - k->a;
+    k->ude_w = eps_s * k->b;
+    /* ESO (current-estimator form) with all three poles at p = exp(-dt/eps) */
+    float p = 1.0f - exact_b, q = exact_b; /* q = 1 - p */
+    k->eso_l1 = 1.0f - p * p * p;
+    k->eso_l2 = 1.5f * q * q * (1.0f + p) / dt_s;
+    k->eso_l3 = q * q * q / (dt_s * dt_s);
     return HGDO_OK;
 }
 
@@ -40,14 +61,64 @@ void hgdo_observer_reset(hgdo_observer_t *o)
     for (int i = 0; i < 3; i++) {
         o->dhat[i] = 0.0f;
         o->x_prev[i] = 0.0f;
+        o->aux[i] = 0.0f;
+        o->dhat_rate[i] = 0.0f;
     }
     o->initialised = 0;
+}
+
+/*
+ * UDE (Zhong & Rees; Talole & Phadke), derivative-free: dhat = (x - z)/tau with
+ * z' = dhat - w, i.e. the residual x' + w through 1/(tau s + 1). Discretised with the HGDO's
+ * exact pole: z+ = (1 - tau c) x+ + (tau c - a) x + a z - tau b w.
+ */
+static void hgdo_ude_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
+                            const float w[3])
+{
+    for (int i = 0; i < 3; i++) {
+        if (o->initialised) {
+            o->aux[i] = k->ude_x_new * x[i] + k->ude_x_old * o->x_prev[i] + k->a * o->aux[i] -
+                        k->ude_w * w[i];
+        } else {
+            /* consistent: z(0) = x(0), dhat(0) = 0; the paper's start: z(0) = 0 */
+            o->aux[i] = (k->kind == HGDO_OBSERVER_UDE_PAPER) ? 0.0f : x[i];
+        }
+        o->dhat[i] = (x[i] - o->aux[i]) * k->inv_eps;
+    }
+}
+
+/*
+ * ESO with the disturbance modelled as a ramp (d'' = 0): states [x, d, d'] of x' = d - w,
+ * predicted over the step with w held, then corrected by the innovation x - x_predicted
+ * with gains that put the three poles of the error dynamics at exp(-dt/eps).
+ */
+static void hgdo_eso_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
+                            const float w[3])
+{
+    const float dt = k->dt;
+    for (int i = 0; i < 3; i++) {
+        if (!o->initialised) {
+            o->aux[i] = x[i];
+            continue;
+        }
+        float x_pred = o->aux[i] + dt * (o->dhat[i] - w[i]) + 0.5f * dt * dt * o->dhat_rate[i];
+        float d_pred = o->dhat[i] + dt * o->dhat_rate[i];
+        float innovation = x[i] - x_pred;
+        o->aux[i] = x_pred + k->eso_l1 * innovation;
+        o->dhat[i] = d_pred + k->eso_l2 * innovation;
+        o->dhat_rate[i] += k->eso_l3 * innovation;
+    }
 }
 
 void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                           const float w[3])
 {
-    if (o->initialised) {
+    if (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER) {
+        hgdo_ude_update(o, k, x, w);
+    } else if (k->kind == HGDO_OBSERVER_ESO) {
+        hgdo_eso_update(o, k, x, w);
+    } else if (o->initialised) {
+        /* HGDO (also computed, for the logs, when the law ignores it: observer OFF) */
         for (int i = 0; i < 3; i++) {
             o->dhat[i] = k->a * o->dhat[i] + k->b * w[i] + k->c * (x[i] - o->x_prev[i]);
         }

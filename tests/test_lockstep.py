@@ -46,6 +46,15 @@ TOLERANCE = {
 }
 
 
+# The ESO stores the estimate of x itself and corrects with the innovation x - x_predicted,
+# a cancellation float32 resolves to ~6e-8 rad/s, multiplied by l2 = 3.5 and integrated by
+# l3 = 29 1/s (eps = 0.04 at 500 Hz): its estimates differ ~4x more (seen: dhat2 3.8e-3,
+# dhat1 1.3e-4, torque 5.4e-8); everything downstream of them gets the same allowance.
+ESO_SCALE = {name: 4.0 for name in ("dhat1_mps2", "dhat2_radps2", "u1_mps2", "torque_nm",
+                                    "torque_cmd_nm", "thrust_n", "thrust_cmd_n", "motor")}
+CASE_SCALE = {"eso": ESO_SCALE}
+
+
 def record_flight(params, plant_params, **kwargs):
     flight = sim.fly(params, plant_params, DURATION_S, sim.lemniscate, record_inputs=True,
                      **kwargs)
@@ -61,6 +70,14 @@ CASES = {
     "crazyflie": lambda: (Params.preset("crazyflie"), PlantParams.crazyflie(),
                           dict(force_fn=sim.sinusoidal_force(PlantParams.crazyflie().mass),
                                state_rate_hz=100, noise=sim.SensorNoise.crazyflie(), seed=7)),
+    # the baselines of SPEC 8 on the paper's scenario: the UDE with the paper's start (its
+    # (x - z)/tau form carries float32 cancellation) and the extended-state observer
+    "ude_paper": lambda: (Params.preset("paper").replace(observer="ude_paper", eps1=0.04,
+                                                         eps2=0.04), PlantParams.paper(),
+                          dict(force_fn=sim.sinusoidal_force(PlantParams.paper().mass))),
+    "eso": lambda: (Params.preset("paper").replace(observer="eso", eps1=0.04, eps2=0.04),
+                    PlantParams.paper(),
+                    dict(force_fn=sim.sinusoidal_force(PlantParams.paper().mass))),
 }
 
 
@@ -85,13 +102,14 @@ def test_c_matches_reference_over_a_40_s_flight(case):
             continue
         diff = np.abs(c_out[name].astype(np.float64) - ref_out[name])
         worst[name] = float(diff.max())
-        tol = TOLERANCE[name]
+        tol = TOLERANCE[name] * CASE_SCALE.get(case, {}).get(name, 1.0)
         assert worst[name] <= tol, (
             f"{case}: {name} differs by {worst[name]:.3g} (tolerance {tol:g}) at tick "
             f"{int(np.unravel_index(diff.argmax(), diff.shape)[0]) + 1}")
     print(f"\nlockstep {case}: max |C - reference| per field over {n} ticks")
     for name, value in worst.items():
-        print(f"  {name:<22s} {value:.3g}  (tolerance {TOLERANCE[name]:g})")
+        tol = TOLERANCE[name] * CASE_SCALE.get(case, {}).get(name, 1.0)
+        print(f"  {name:<22s} {value:.3g}  (tolerance {tol:g})")
     # the flight exercised the controller: both loops ran, the observer saw a real disturbance
     assert np.abs(ref_out["dhat1_mps2"]).max() > 0.1
     assert set(TOLERANCE) == set(c_out.dtype.names) - {"status", "event_flags"}

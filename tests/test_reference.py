@@ -291,7 +291,7 @@ def test_motor_model_coefficients():
 def test_invalid_parameters_raise_value_error():
     base = hgdo.Params.preset("paper")
     for change in ({"eps1": 0.0}, {"eps2": -1.0}, {"ref_wn_radps": 0.0},
-                   {"outer_rate_hz": 300}, {"mu1": (1.0, 0.0, 1.0)}, {"observer": "ude"}):
+                   {"outer_rate_hz": 300}, {"mu1": (1.0, 0.0, 1.0)}, {"observer": "magic"}):
         with pytest.raises(ValueError):
             ReferenceController(base.replace(**change))
 

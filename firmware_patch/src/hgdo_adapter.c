@@ -74,7 +74,7 @@ void appMain(void)
 /* ---- tunables (param group "hgdo") -------------------------------------------------------- */
 typedef struct {
     uint8_t preset;        /* 0 paper, 1 crazyflie: writing it reloads every tunable */
-    uint8_t observer;      /* 1 HGDO, 0 SMC only */
+    uint8_t observer;      /* HGDO_OBSERVER_*: 0 SMC only, 1 HGDO, 2 UDE, 3 UDE paper start, 4 ESO */
     uint8_t out_mode;      /* HGDO_OUT_* */
     uint8_t pos_500hz;     /* 1: position loop at 500 Hz too */
     float eps1, eps2;      /* s */
@@ -137,7 +137,7 @@ static void copy3(float dst[3], const float src[3])
 static void tunables_from_params(adapter_tunables_t *t, const hgdo_params_t *p, uint8_t preset)
 {
     t->preset = preset;
-    t->observer = (p->observer == HGDO_OBSERVER_OFF) ? 0u : 1u;
+    t->observer = (uint8_t)p->observer;
     t->pos_500hz = (p->outer_rate_hz == p->inner_rate_hz) ? 1u : 0u;
     t->eps1 = p->eps1;
     t->eps2 = p->eps2;
@@ -159,7 +159,7 @@ static void tunables_from_params(adapter_tunables_t *t, const hgdo_params_t *p, 
 
 static void params_from_tunables(hgdo_params_t *p)
 {
-    p->observer = tunables.observer ? HGDO_OBSERVER_HGDO : HGDO_OBSERVER_OFF;
+    p->observer = tunables.observer; /* HGDO_OBSERVER_*, validated by the core */
     p->outer_rate_hz = tunables.pos_500hz ? p->inner_rate_hz : POSITION_RATE;
     p->eps1 = tunables.eps1;
     p->eps2 = tunables.eps2;

@@ -13,7 +13,7 @@ from typing import Tuple
 
 Vec3 = Tuple[float, float, float]
 
-OBSERVERS = {"off": 0, "hgdo": 1}
+OBSERVERS = {"off": 0, "hgdo": 1, "ude": 2, "ude_paper": 3, "eso": 4}
 DISCRETISATIONS = {"exact": 0, "euler": 1}
 MIXERS = {"x": 0, "plus_paper": 1}
 PRESETS = {"paper": 0, "crazyflie": 1}
@@ -71,7 +71,7 @@ class Params:
     dhat1_limit_mps2: float = 0.0             # 0 = no clamp [m/s^2]
     dhat2_limit_radps2: float = 0.0           # 0 = no clamp [rad/s^2]
     motor_tau_s: float = 0.0                  # observer's motor model, 0 = off [s]
-    observer: str = "hgdo"                    # "hgdo" | "off" (SMC only)
+    observer: str = "hgdo"                    # "hgdo" | "off" (SMC only) | "ude" | "ude_paper" | "eso"
     discretisation: str = "exact"             # "exact" | "euler"
     mixer: str = "x"                          # "x" | "plus_paper"
     tick_rate_hz: int = 1000

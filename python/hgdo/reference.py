@@ -78,6 +78,9 @@ TWO_PI = 2.0 * math.pi
 
 # ---- small helpers (SPEC 4) ----------------------------------------------------------------
 
+OBSERVER_CODES = {"off": 0, "hgdo": 1, "ude": 2, "ude_paper": 3, "eso": 4}
+
+
 def wrap_angle(x: float) -> float:
     """Wrap to [-pi, pi]: x - 2 pi round(x / 2 pi), rounding half away from zero."""
     n = x / TWO_PI
@@ -139,6 +142,76 @@ class Observer:
             self.dhat = [a * d[i] + b * w[i] + c * (x[i] - xp[i]) for i in range(3)]
         self.x_prev = [float(x[0]), float(x[1]), float(x[2])]
         self.initialised = True
+
+
+class UdeObserver(Observer):
+    """First-order UDE (SPEC 8) in its derivative-free state z = x - tau dhat, with
+    z' = dhat - w, discretised with the HGDO's pole so that the consistent start (z(0) = x(0))
+    is the same estimator; ``paper_start`` uses z(0) = 0, i.e. dhat(0) = x(0)/tau."""
+
+    def __init__(self, coef: Tuple[float, float, float], tau: float, paper_start: bool):
+        self.tau, self.paper_start = tau, paper_start
+        super().__init__(coef)
+
+    def reset(self) -> None:
+        super().reset()
+        self.z = [0.0, 0.0, 0.0]
+
+    def update(self, x: Sequence[float], w: Sequence[float]) -> None:
+        a, b, c = self.coef
+        tau = self.tau
+        if self.initialised:
+            # z = x - tau dhat substituted into the HGDO recursion of SPEC 3
+            self.z = [(1.0 - tau * c) * x[i] + (tau * c - a) * self.x_prev[i] + a * self.z[i]
+                      - tau * b * w[i] for i in range(3)]
+        else:
+            self.z = [0.0, 0.0, 0.0] if self.paper_start else [float(v) for v in x]
+        self.dhat = [(x[i] - self.z[i]) / tau for i in range(3)]
+        self.x_prev = [float(x[0]), float(x[1]), float(x[2])]
+        self.initialised = True
+
+
+class EsoObserver(Observer):
+    """Extended-state observer of x' = d - w with d modelled as a ramp (states x, d, d'):
+    predict over the step with w held, correct with the innovation; gains put the three
+    error poles at p = exp(-dt/eps) (current-estimator form)."""
+
+    def __init__(self, eps: float, dt: float):
+        p = math.exp(-dt / eps)
+        self.dt = dt
+        self.gains = (1.0 - p ** 3, 1.5 * (1.0 - p) ** 2 * (1.0 + p) / dt, (1.0 - p) ** 3 / dt ** 2)
+        super().__init__((0.0, 0.0, 0.0))
+
+    def reset(self) -> None:
+        super().reset()
+        self.x_hat = [0.0, 0.0, 0.0]
+        self.d_rate = [0.0, 0.0, 0.0]
+
+    def update(self, x: Sequence[float], w: Sequence[float]) -> None:
+        dt = self.dt
+        l1, l2, l3 = self.gains
+        if self.initialised:
+            for i in range(3):
+                x_pred = self.x_hat[i] + dt * (self.dhat[i] - w[i]) + 0.5 * dt * dt * self.d_rate[i]
+                d_pred = self.dhat[i] + dt * self.d_rate[i]
+                innovation = x[i] - x_pred
+                self.x_hat[i] = x_pred + l1 * innovation
+                self.dhat[i] = d_pred + l2 * innovation
+                self.d_rate[i] += l3 * innovation
+        else:
+            self.x_hat = [float(v) for v in x]
+        self.x_prev = [float(x[0]), float(x[1]), float(x[2])]
+        self.initialised = True
+
+
+def make_observer(kind: str, eps: float, dt: float, method: str) -> Observer:
+    """The estimator of params.observer (SPEC 3 and 8); "off" still runs the HGDO (its
+    estimate is reported, the law ignores it)."""
+    if kind == "ude" or kind == "ude_paper":
+        return UdeObserver(observer_coefficients(eps, dt, method), eps, kind == "ude_paper")
+    if kind == "eso":
+        return EsoObserver(eps, dt)
+    return Observer(observer_coefficients(eps, dt, method))
 
 
 def clamp_estimate(dhat: Sequence[float], limit: float) -> Tuple[List[float], bool]:
@@ -431,7 +504,9 @@ class _Config:
         self.tan_tilt_max = math.tan(num("tilt_max_rad"))
         self.dhat1_limit = num("dhat1_limit_mps2")
         self.dhat2_limit = num("dhat2_limit_radps2")
-        self.observer_on = _enum(params.observer, {"off": 0, "hgdo": 1}, "observer") == 1
+        observer = _enum(params.observer, OBSERVER_CODES, "observer")
+        self.observer_kind = {v: k for k, v in OBSERVER_CODES.items()}[observer]
+        self.observer_on = self.observer_kind != "off"
         disc = _enum(params.discretisation, {"exact": 0, "euler": 1}, "discretisation")
         self.mixer_plus = _enum(params.mixer, {"x": 0, "plus_paper": 1}, "mixer") == 1
         self.fault_hold_ticks = int(params.fault_hold_ticks)
@@ -451,8 +526,9 @@ class _Config:
             if not all(x > 0.0 for x in getattr(params, name)):
                 raise ValueError(f"{name}: must be > 0")
         method = "exact" if disc == 0 else "euler"
-        self.obs1_coef = observer_coefficients(num("eps1"), self.dt_outer, method)
-        self.obs2_coef = observer_coefficients(num("eps2"), self.dt_inner, method)
+        self.eps1, self.eps2, self.method = num("eps1"), num("eps2"), method
+        observer_coefficients(self.eps1, self.dt_outer, method)  # validates eps, dt
+        observer_coefficients(self.eps2, self.dt_inner, method)
         self.ref_wn = num("ref_wn_radps")
         self.f2_coef = f2_coefficients(self.inertia)
         self.lag_end, self.lag_mean = motor_model_coefficients(num("motor_tau_s"),
@@ -511,8 +587,9 @@ class ReferenceController:
     def __init__(self, params):
         self.params = params
         self.cfg = _Config(params)
-        self.obs1 = Observer(self.cfg.obs1_coef)
-        self.obs2 = Observer(self.cfg.obs2_coef)
+        cfg = self.cfg
+        self.obs1 = make_observer(cfg.observer_kind, cfg.eps1, cfg.dt_outer, cfg.method)
+        self.obs2 = make_observer(cfg.observer_kind, cfg.eps2, cfg.dt_inner, cfg.method)
         self.ref = RefFilter(self.cfg.ref_wn, self.cfg.dt_inner)
         self.reset()
 

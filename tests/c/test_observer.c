@@ -7,12 +7,12 @@
 static void coefficients_are_exact_discretisation(void)
 {
     hgdo_observer_coef_t k;
-    CHECK(hgdo_observer_coef(&k, 0.01f, 0.002f, HGDO_DISC_EXACT) == HGDO_OK);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.01f, 0.002f, HGDO_DISC_EXACT) == HGDO_OK);
     /* a = exp(-dt/eps); b = 1 - a; c = b/dt: float32 rounding only (1 ulp ~ 6e-8) */
     CHECK_NEAR(k.a, expf(-0.2f), 1e-6f);
     CHECK_NEAR(k.a + k.b, 1.0f, 1e-6f);
     CHECK_NEAR(k.c, k.b / 0.002f, 1e-3f);
-    CHECK(hgdo_observer_coef(&k, 0.01f, 0.002f, HGDO_DISC_EULER) == HGDO_OK);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.01f, 0.002f, HGDO_DISC_EULER) == HGDO_OK);
     CHECK_NEAR(k.a, 0.8f, 1e-7f);
     CHECK_NEAR(k.c, 100.0f, 1e-4f);
 }
@@ -20,21 +20,22 @@ static void coefficients_are_exact_discretisation(void)
 static void coefficients_reject_bad_dt_and_eps(void)
 {
     hgdo_observer_coef_t k;
-    CHECK(hgdo_observer_coef(&k, 0.01f, 0.0f, HGDO_DISC_EXACT) == HGDO_ERR_DT);
-    CHECK(hgdo_observer_coef(&k, 0.01f, -1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_DT);
-    CHECK(hgdo_observer_coef(&k, 0.01f, NAN, HGDO_DISC_EXACT) == HGDO_ERR_DT);
-    CHECK(hgdo_observer_coef(&k, 0.0f, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_PARAM);
-    CHECK(hgdo_observer_coef(&k, -0.01f, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_PARAM);
-    CHECK(hgdo_observer_coef(&k, INFINITY, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_PARAM);
-    CHECK(hgdo_observer_coef(&k, 0.01f, 1e-3f, 7) == HGDO_ERR_PARAM);
-    CHECK(hgdo_observer_coef(0, 0.01f, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_NULL);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.01f, 0.0f, HGDO_DISC_EXACT) == HGDO_ERR_DT);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.01f, -1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_DT);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.01f, NAN, HGDO_DISC_EXACT) == HGDO_ERR_DT);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.0f, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_PARAM);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, -0.01f, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_PARAM);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, INFINITY, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_PARAM);
+    CHECK(hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.01f, 1e-3f, 7) == HGDO_ERR_PARAM);
+    CHECK(hgdo_observer_coef(0, HGDO_OBSERVER_HGDO, 0.01f, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_NULL);
+    CHECK(hgdo_observer_coef(&k, 9, 0.01f, 1e-3f, HGDO_DISC_EXACT) == HGDO_ERR_PARAM);
 }
 
 static void first_sample_only_initialises(void)
 {
     hgdo_observer_coef_t k;
     hgdo_observer_t o;
-    hgdo_observer_coef(&k, 0.01f, 0.01f, HGDO_DISC_EXACT);
+    hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, 0.01f, 0.01f, HGDO_DISC_EXACT);
     hgdo_observer_reset(&o);
     const float x[3] = {1.0f, -2.0f, 3.0f};
     const float w[3] = {5.0f, 5.0f, 5.0f};
@@ -52,7 +53,7 @@ static void converges_to_constant_disturbance(void)
     const float w[3] = {9.81f, -0.4f, 1.0f};
     hgdo_observer_coef_t k;
     hgdo_observer_t o;
-    hgdo_observer_coef(&k, eps, dt, HGDO_DISC_EXACT);
+    hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, eps, dt, HGDO_DISC_EXACT);
     hgdo_observer_reset(&o);
     float x[3] = {0.1f, 0.2f, 0.3f};
     hgdo_observer_update(&o, &k, x, w);
@@ -82,7 +83,7 @@ static void ramp_disturbance_lags_by_eps_times_slope(void)
     const float eps = 0.04f, dt = 0.01f, r = 0.5f;
     hgdo_observer_coef_t k;
     hgdo_observer_t o;
-    hgdo_observer_coef(&k, eps, dt, HGDO_DISC_EXACT);
+    hgdo_observer_coef(&k, HGDO_OBSERVER_HGDO, eps, dt, HGDO_DISC_EXACT);
     hgdo_observer_reset(&o);
     const float w[3] = {0.0f, 0.0f, 0.0f};
     float x[3] = {0.0f, 0.0f, 0.0f};
@@ -98,6 +99,70 @@ static void ramp_disturbance_lags_by_eps_times_slope(void)
     }
     /* with w held and x exact the sampled lag is eps r - r dt/2 + O(dt^2): within r dt */
     CHECK_NEAR(r * t - o.dhat[0], eps * r, r * dt);
+}
+
+/* Drive two observers with the same samples of x' = d(t) - w (exact integral of d). */
+static void drive(hgdo_observer_t *o, const hgdo_observer_coef_t *k, int steps, float d0,
+                  float slope, float x0)
+{
+    const float w[3] = {0.3f, 0.3f, 0.3f};
+    float x[3] = {x0, x0, x0};
+    hgdo_observer_reset(o);
+    hgdo_observer_update(o, k, x, w);
+    float t = 0.0f;
+    for (int n = 0; n < steps; n++) {
+        float dt = k->dt;
+        for (int i = 0; i < 3; i++) {
+            x[i] += (d0 - w[i]) * dt + slope * (t * dt + 0.5f * dt * dt);
+        }
+        t += dt;
+        hgdo_observer_update(o, k, x, w);
+    }
+}
+
+static void consistent_ude_is_the_hgdo(void)
+{
+    hgdo_observer_coef_t kh, ku;
+    hgdo_observer_t h, u;
+    hgdo_observer_coef(&kh, HGDO_OBSERVER_HGDO, 0.02f, 0.01f, HGDO_DISC_EXACT);
+    hgdo_observer_coef(&ku, HGDO_OBSERVER_UDE, 0.02f, 0.01f, HGDO_DISC_EXACT);
+    for (int steps = 1; steps < 200; steps += 37) {
+        drive(&h, &kh, steps, 0.4f, 0.2f, 0.25f);
+        drive(&u, &ku, steps, 0.4f, 0.2f, 0.25f);
+        /* SPEC 8: the same estimator. The UDE's (x - z)/tau loses what float32 resolves of
+           x ~ 0.3 m/s at 1/tau = 50: ~3e-8 * 50 = 1.5e-6 per step, a few 1e-6 in all */
+        CHECK_NEAR(u.dhat[0], h.dhat[0], 1e-5f);
+    }
+}
+
+static void paper_ude_starts_at_x0_over_tau(void)
+{
+    hgdo_observer_coef_t k;
+    hgdo_observer_t o;
+    hgdo_observer_coef(&k, HGDO_OBSERVER_UDE_PAPER, 0.02f, 0.01f, HGDO_DISC_EXACT);
+    drive(&o, &k, 0, 0.4f, 0.0f, 0.25f);
+    /* z(0) = 0: the estimate jumps to x(0)/tau = 12.5 (the paper's UDE overshoot) */
+    CHECK_NEAR(o.dhat[1], 0.25f / 0.02f, 1e-5f);
+    drive(&o, &k, 100, 0.4f, 0.0f, 0.25f);
+    /* and decays with the same pole: after 50 tau, e^-50 of it is left */
+    CHECK_NEAR(o.dhat[1], 0.4f, 1e-4f);
+}
+
+static void eso_tracks_a_ramp_without_lag(void)
+{
+    hgdo_observer_coef_t ke, kh;
+    hgdo_observer_t e, h;
+    hgdo_observer_coef(&ke, HGDO_OBSERVER_ESO, 0.04f, 0.01f, HGDO_DISC_EXACT);
+    hgdo_observer_coef(&kh, HGDO_OBSERVER_HGDO, 0.04f, 0.01f, HGDO_DISC_EXACT);
+    const int steps = 400; /* 4 s = 100 eps: transients gone */
+    drive(&e, &ke, steps, 0.1f, 0.5f, 0.0f);
+    drive(&h, &kh, steps, 0.1f, 0.5f, 0.0f);
+    float truth = 0.1f + 0.5f * (float)steps * 0.01f;
+    /* the ESO models d' and removes the first-order lag eps * slope = 0.02 that the HGDO
+       keeps; float32 accumulation over 400 steps: 1e-4 */
+    CHECK_NEAR(e.dhat[2], truth, 1e-4f);
+    CHECK_NEAR(e.dhat_rate[2], 0.5f, 1e-3f);
+    CHECK_NEAR(truth - h.dhat[2], 0.04f * 0.5f, 0.5f * 0.01f);
 }
 
 static void ref_filter_step_response_is_critically_damped(void)
@@ -167,6 +232,9 @@ int main(void)
     RUN_TEST(first_sample_only_initialises);
     RUN_TEST(converges_to_constant_disturbance);
     RUN_TEST(ramp_disturbance_lags_by_eps_times_slope);
+    RUN_TEST(consistent_ude_is_the_hgdo);
+    RUN_TEST(paper_ude_starts_at_x0_over_tau);
+    RUN_TEST(eso_tracks_a_ramp_without_lag);
     RUN_TEST(ref_filter_step_response_is_critically_damped);
     RUN_TEST(ref_filter_yaw_takes_the_short_way);
     RUN_TEST(ref_coef_rejects_bad_dt);

@@ -22,6 +22,10 @@ FW_HEADERS = [ROOT / "firmware_patch/host/include/stabilizer_types.h",
               ROOT / "firmware_patch/host/include/controller.h",
               ROOT / "firmware_patch/src/hgdo_adapter.h"]
 FW_SOURCES = ["firmware_patch/src/hgdo_adapter.c", "firmware_patch/host/hgdo_host_clock.c"]
+# Host closed-loop simulator (double precision, never on the vehicle): the plant of plant.py in
+# C around controllerOutOfTree, linked into the firmware module so it drives the same adapter.
+SIM_HEADER = ROOT / "sim" / "hgdo_sim.h"
+SIM_SOURCES = ["sim/hgdo_sim.c"]
 # Same floating-point contract as the CMake and firmware builds: no contraction into FMA, no
 # errno from libm, float32 throughout.
 COMPILE_ARGS = ["-std=c11", "-O2", "-ffp-contract=off", "-fno-math-errno", "-Wall",
@@ -57,7 +61,8 @@ fw_ffibuilder.cdef(marked_block(CORE_HEADER, "HGDO_CDEF")
                    + """
 const hgdo_host_param_t *hgdo_host_param_table_hgdo(void);
 const hgdo_host_log_t *hgdo_host_log_table_hgdo(void);
-""")
+"""
+                   + marked_block(SIM_HEADER, "HGDO_SIM_CDEF"))
 fw_ffibuilder.set_source(
     "hgdo._hgdo_fw_cffi",
     """
@@ -65,11 +70,12 @@ fw_ffibuilder.set_source(
 #include "param.h"
 #include "log.h"
 #include "hgdo_adapter.h"
+#include "hgdo_sim.h"
 const hgdo_host_param_t *hgdo_host_param_table_hgdo(void);
 const hgdo_host_log_t *hgdo_host_log_table_hgdo(void);
 """,
-    sources=FW_SOURCES + CORE_SOURCES,
-    include_dirs=["firmware_patch/host/include", "firmware_patch/src", "csrc"],
+    sources=FW_SOURCES + CORE_SOURCES + SIM_SOURCES,
+    include_dirs=["firmware_patch/host/include", "firmware_patch/src", "csrc", "sim"],
     extra_compile_args=COMPILE_ARGS,
     libraries=["m"],
 )

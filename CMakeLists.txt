@@ -59,6 +59,19 @@ if(CMAKE_CROSSCOMPILING)
     DEPENDS hgdo_adapter_m4
     COMMENT "Checking the Cortex-M4 firmware adapter for double-precision helpers"
     VERBATIM)
+  # Bare-metal image for the instruction-count benchmark (tools/emu/README.md): the very
+  # hgdo_m4 objects above, linked with newlib-nano's libc and libm, run in an emulator.
+  enable_language(ASM)
+  add_executable(hgdo_emu.elf tools/emu/startup.S tools/emu/harness.c)
+  target_compile_options(hgdo_emu.elf PRIVATE ${HGDO_M4_FLAGS} ${HGDO_WARNINGS}
+    ${HGDO_FP_FLAGS} -fno-strict-aliasing -ffunction-sections -fdata-sections)
+  set_target_properties(hgdo_emu.elf PROPERTIES C_STANDARD 11 C_EXTENSIONS ON)
+  target_link_libraries(hgdo_emu.elf PRIVATE hgdo_m4 m)
+  target_link_options(hgdo_emu.elf PRIVATE ${HGDO_M4_FLAGS} -nostartfiles
+    -T${CMAKE_SOURCE_DIR}/tools/emu/link.ld -Wl,--gc-sections
+    -Wl,-Map=${CMAKE_BINARY_DIR}/hgdo_emu.map)
+  set_target_properties(hgdo_emu.elf PROPERTIES LINK_DEPENDS
+    ${CMAKE_SOURCE_DIR}/tools/emu/link.ld)
   return()
 endif()
 
@@ -102,7 +115,26 @@ foreach(test_src ${HGDO_C_TESTS})
   add_test(NAME ${test_name} COMMAND ${test_name})
 endforeach()
 
-# Host microbenchmark (prints figures; not a test).
-add_executable(bench_step bench/bench_step.c)
-target_compile_options(bench_step PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS} -O2)
-target_link_libraries(bench_step PRIVATE hgdo_static)
+# Host microbenchmarks (print figures; not tests): the core compiled at -O2 (bench_step) and
+# at the firmware's -Os (bench_step_os), each with its own copy of the core objects.
+foreach(variant O2 Os)
+  if(variant STREQUAL "O2")
+    set(bench_name bench_step)
+    set(bench_opt -O2)
+  else()
+    set(bench_name bench_step_os)
+    set(bench_opt -Os)
+  endif()
+  set(bench_core_flags ${bench_opt} -std=gnu11 -fno-strict-aliasing ${HGDO_FP_FLAGS})
+  add_library(hgdo_bench_core_${variant} STATIC ${HGDO_CORE_SOURCES})
+  target_include_directories(hgdo_bench_core_${variant} PUBLIC csrc)
+  target_compile_options(hgdo_bench_core_${variant} PRIVATE ${HGDO_WARNINGS} ${bench_core_flags})
+  target_link_libraries(hgdo_bench_core_${variant} PUBLIC m)
+  add_executable(${bench_name} bench/bench_step.c)
+  target_compile_options(${bench_name} PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS} -O2)
+  string(REPLACE ";" " " bench_flags_text "${bench_core_flags}")
+  target_compile_definitions(${bench_name} PRIVATE
+    HGDO_BENCH_INPUTS="${CMAKE_SOURCE_DIR}/bench/flight_inputs.bin"
+    HGDO_BENCH_OPT="${bench_opt}" HGDO_BENCH_FLAGS="${bench_flags_text}")
+  target_link_libraries(${bench_name} PRIVATE hgdo_bench_core_${variant})
+endforeach()

@@ -29,7 +29,7 @@ extern "C" {
 /* HGDO_CDEF_BEGIN */
 
 /* Layout version: bump whenever a public struct changes (checked by the bindings). */
-enum { HGDO_LAYOUT_VERSION = 3 };
+enum { HGDO_LAYOUT_VERSION = 4 };
 
 /** Status codes returned by every function (0 = success, negative = error). */
 enum {
@@ -230,6 +230,11 @@ typedef struct {
     float mix_arm;                /**< a = arm_length/sqrt(2) [m] */
     float inv_4arm;               /**< 1/(4a) [1/m] */
     float inv_4kappa;             /**< 1/(4 kappa) [1/m] */
+    float inv_motor_thrust_max;   /**< 1/motor_thrust_max [1/N] */
+    float plus_collective_gain;   /**< "+" mixer: 1/(4 kT) [1/(N s^2)] */
+    float plus_arm_gain;          /**< "+" mixer: 1/(2 l kT) [1/(N m s^2)] */
+    float plus_yaw_gain;          /**< "+" mixer: 1/(4 kQ) [1/(N m s^2)] */
+    float plus_kq_over_kt;        /**< "+" mixer: kQ/kT [m] */
     float lag_end;                /**< motor model: exp(-dt_inner/tau), 0 if tau = 0 */
     float lag_mean;               /**< motor model: interval mean weight tau/dt (1 - lag_end) */
     int32_t ticks_per_outer;      /**< tick_rate/outer_rate */

@@ -234,6 +234,11 @@ static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
     d->mix_arm = p->arm_length_m * 0.707106781186548f;
     d->inv_4arm = 1.0f / (4.0f * d->mix_arm);
     d->inv_4kappa = 1.0f / (4.0f * p->thrust_to_torque_m);
+    d->inv_motor_thrust_max = 1.0f / p->motor_thrust_max_n;
+    d->plus_collective_gain = 1.0f / (4.0f * p->plus_thrust_coeff);
+    d->plus_arm_gain = 1.0f / (2.0f * p->plus_arm_m * p->plus_thrust_coeff);
+    d->plus_yaw_gain = 1.0f / (4.0f * p->plus_torque_coeff);
+    d->plus_kq_over_kt = p->plus_torque_coeff / p->plus_thrust_coeff;
     if (p->motor_tau_s > 0.0f) {
         /* Motor model y' = (u - y)/tau with u held over one inner step: the end value is
            u + (y - u) exp(-dt/tau); its mean over the step is u + (y - u) tau/dt (1 - e). */
@@ -304,26 +309,34 @@ int32_t hgdo_init(hgdo_controller_t *c, const hgdo_params_t *p)
     return status;
 }
 
-static int hgdo_vec_within(const float v[3], float limit)
+/* hgdo_vec_within on magnitude bits (hgdo_magnitude_bits): exact, and no FPU compare. */
+HGDO_INLINE int hgdo_vec_within_bits(const float v[3], uint32_t limit_bits)
 {
-    return hgdo_within(v[0], limit) && hgdo_within(v[1], limit) && hgdo_within(v[2], limit);
+    return hgdo_magnitude_bits(v[0]) <= limit_bits && hgdo_magnitude_bits(v[1]) <= limit_bits &&
+           hgdo_magnitude_bits(v[2]) <= limit_bits;
 }
 
-/* Range/finiteness check of everything the step reads; false for any NaN or Inf. */
+/* Range/finiteness check of everything the step reads; false for any NaN or Inf. Every field
+   is compared as |x| <= limit exactly (hgdo_within), on the bit patterns. */
 static int hgdo_inputs_valid(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp)
 {
-    return hgdo_vec_within(m->position_m, HGDO_LIMIT_POSITION_M) &&
-           hgdo_vec_within(m->velocity_mps, HGDO_LIMIT_VELOCITY_MPS) &&
-           hgdo_vec_within(m->eta_rad, HGDO_LIMIT_ANGLE_RAD) &&
-           hgdo_vec_within(m->gyro_radps, HGDO_LIMIT_RATE_RADPS) &&
+    const uint32_t position = hgdo_magnitude_bits(HGDO_LIMIT_POSITION_M);
+    const uint32_t velocity = hgdo_magnitude_bits(HGDO_LIMIT_VELOCITY_MPS);
+    const uint32_t accel = hgdo_magnitude_bits(HGDO_LIMIT_ACCEL_MPS2);
+    const uint32_t angle = hgdo_magnitude_bits(HGDO_LIMIT_ANGLE_RAD);
+    const uint32_t rate = hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS);
+    const uint32_t thrust = hgdo_magnitude_bits(HGDO_LIMIT_THRUST_N);
+    return hgdo_vec_within_bits(m->position_m, position) &&
+           hgdo_vec_within_bits(m->velocity_mps, velocity) &&
+           hgdo_vec_within_bits(m->eta_rad, angle) &&
+           hgdo_vec_within_bits(m->gyro_radps, rate) &&
            (sp->mode == HGDO_MODE_OFF || sp->mode == HGDO_MODE_POSITION ||
             sp->mode == HGDO_MODE_ATTITUDE) &&
-           hgdo_vec_within(sp->position_m, HGDO_LIMIT_POSITION_M) &&
-           hgdo_vec_within(sp->velocity_mps, HGDO_LIMIT_VELOCITY_MPS) &&
-           hgdo_vec_within(sp->acceleration_mps2, HGDO_LIMIT_ACCEL_MPS2) &&
-           hgdo_within(sp->yaw_rad, HGDO_LIMIT_ANGLE_RAD) &&
-           hgdo_vec_within(sp->eta_rad, HGDO_LIMIT_ANGLE_RAD) &&
-           hgdo_within(sp->thrust_n, HGDO_LIMIT_THRUST_N);
+           hgdo_vec_within_bits(sp->position_m, position) &&
+           hgdo_vec_within_bits(sp->velocity_mps, velocity) &&
+           hgdo_vec_within_bits(sp->acceleration_mps2, accel) &&
+           hgdo_magnitude_bits(sp->yaw_rad) <= angle &&
+           hgdo_vec_within_bits(sp->eta_rad, angle) && hgdo_magnitude_bits(sp->thrust_n) <= thrust;
 }
 
 /* Estimate handed to the control law: zero without an observer, optionally clamped. */
@@ -331,8 +344,10 @@ static uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float dhat[3
                                   float used[3])
 {
     uint32_t flags = 0u;
+    const int off = c->params.observer == HGDO_OBSERVER_OFF;
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        float v = (c->params.observer == HGDO_OBSERVER_OFF) ? 0.0f : dhat[i];
+        float v = off ? 0.0f : dhat[i];
         if (limit > 0.0f && (v > limit || v < -limit)) {
             v = hgdo_clampf(v, -limit, limit);
             flags = HGDO_FLAG_DHAT_CLAMP;
@@ -354,11 +369,13 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
                1.5e-8 high, a bias of 1.5e-7 m/s^2 on g that HGDO + SMC (an integrator while the
                plant is slow) would accumulate */
             float n = (float)c->accel_count;
+            HGDO_UNROLL
             for (int i = 0; i < 3; i++) {
                 w1[i] -= c->accel_sum_mps2[i] / n;
             }
         }
         hgdo_observer_update(&c->obs1, &d->obs1, m->velocity_mps, w1);
+        HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
             c->accel_sum_mps2[i] = 0.0f;
         }
@@ -367,6 +384,7 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     float dhat_law[3];
     uint32_t flags = hgdo_law_estimate(c, c->obs1.dhat, c->params.dhat1_limit_mps2, dhat_law);
     flags |= hgdo_smc_position(c, m, sp, dhat_law, out);
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->dhat1_mps2[i] = c->obs1.dhat[i];
         c->eta_cmd_rad[i] = out->eta_cmd_rad[i];
@@ -382,8 +400,10 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
 {
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
+    hgdo_trig_t trig; /* shared by H(eta) and b(eta) */
+    hgdo_trig_of(m->eta_rad, &trig);
     float eta_dot[3];
-    hgdo_euler_rates(m->eta_rad, m->gyro_radps, eta_dot);
+    hgdo_euler_rates_trig(&trig, m->gyro_radps, eta_dot);
 
     /* w2 over the interval that ends now: f2 at its start (x_prev), the torque applied then */
     const float *x4_prev = c->obs2.x_prev;
@@ -391,6 +411,7 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     w2[0] = -d->f2_coef[0] * x4_prev[1] * x4_prev[2];
     w2[1] = -d->f2_coef[1] * x4_prev[0] * x4_prev[2];
     w2[2] = -d->f2_coef[2] * x4_prev[0] * x4_prev[1];
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];
     }
@@ -414,6 +435,7 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     }
     out->thrust_cmd_n = c->thrust_cmd_n;
     out->thrust_n = thrust_app;
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->torque_nm[i] = torque_app[i];
         out->dhat2_radps2[i] = c->obs2.dhat[i];
@@ -428,15 +450,17 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     float mean = d->lag_mean, end = d->lag_end;
     c->applied_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * mean;
     c->model_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * end;
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         c->applied_torque_nm[i] = torque_app[i] + (c->model_torque_nm[i] - torque_app[i]) * mean;
         c->model_torque_nm[i] = torque_app[i] + (c->model_torque_nm[i] - torque_app[i]) * end;
     }
     float b[3];
-    hgdo_thrust_direction(m->eta_rad, b);
+    hgdo_thrust_direction(&trig, b);
     /* T/m by division: T = m |u| upstream, and float32(1/m) is 4.5e-8 off for m = 0.028, a
        constant bias on g - T/m that the observer-controller integrator would accumulate */
     float accel = c->applied_thrust_n / p->mass_kg;
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         c->accel_sum_mps2[i] += b[i] * accel;
     }
@@ -444,17 +468,23 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     return flags | HGDO_FLAG_INNER_RAN;
 }
 
-static void hgdo_set_motors(float motor[4], const float value[4])
+HGDO_INLINE void hgdo_set_motors(float motor[4], const float value[4])
 {
+    HGDO_UNROLL
     for (int i = 0; i < 4; i++) {
         motor[i] = value[i];
     }
 }
 
+/* Every motor in [0, 1], false for NaN, on the bit patterns: 0 <= x <= 1 holds exactly for
+   the patterns 0 .. bits(1.0f) and for -0.0 (0x80000000), which compares equal to 0. */
 static int hgdo_motors_valid(const float motor[4])
 {
+    const uint32_t one = hgdo_float_bits(1.0f);
+    HGDO_UNROLL
     for (int i = 0; i < 4; i++) {
-        if (!(motor[i] >= 0.0f && motor[i] <= 1.0f)) {
+        uint32_t bits = hgdo_float_bits(motor[i]);
+        if (bits > one && bits != 0x80000000u) {
             return 0;
         }
     }

@@ -1,8 +1,16 @@
 /*
  * hgdo_internal.h - small float32 helpers shared by the core's sources (not public).
  *
- * Clamps are written as compares: newlib's fminf/fmaxf are library calls that classify their
- * arguments, far slower on the Cortex-M4 than two VCMP/VMOV pairs.
+ * Cost rules for the Cortex-M4 (measured by tools/emu, docs/cost.md):
+ *  - clamps are written as compares: newlib's fminf/fmaxf are library calls that classify
+ *    their arguments, far slower than two VCMP/VMOV pairs;
+ *  - these helpers are forced inline (HGDO_INLINE): at the firmware's -Os GCC otherwise keeps
+ *    small ones such as hgdo_wrap_pi out of line and pays a call per use;
+ *  - per-axis loops carry HGDO_UNROLL: -Os never unrolls, and a 3-trip loop spends about as
+ *    many instructions on its counter and addressing as on its arithmetic;
+ *  - sin/cos of an angle are computed once per tick (hgdo_trig_t) and shared;
+ *  - divisions by parameters are multiplications by reciprocals derived once
+ *    (hgdo_derived_t), except the two that are deliberate (hgdo_controller.c).
  */
 #ifndef HGDO_INTERNAL_H
 #define HGDO_INTERNAL_H
@@ -12,38 +20,46 @@
 
 #include "hgdo.h"
 
+#if defined(__GNUC__)
+#define HGDO_INLINE static inline __attribute__((always_inline))
+#define HGDO_UNROLL _Pragma("GCC unroll 4")
+#else
+#define HGDO_INLINE static inline
+#define HGDO_UNROLL
+#endif
+
 #define HGDO_PI_F 3.14159265358979f
 #define HGDO_TWO_PI_F 6.28318530717959f
 #define HGDO_INV_TWO_PI_F 0.159154943091895f
 
-static inline float hgdo_clampf(float x, float lo, float hi)
+HGDO_INLINE float hgdo_clampf(float x, float lo, float hi)
 {
     return (x < lo) ? lo : ((x > hi) ? hi : x);
 }
 
 /* sat(z) of the paper's boundary-layer SMC: min(max(z, -1), 1). */
-static inline float hgdo_satf(float z)
+HGDO_INLINE float hgdo_satf(float z)
 {
     return hgdo_clampf(z, -1.0f, 1.0f);
 }
 
-static inline float hgdo_maxf(float a, float b)
+HGDO_INLINE float hgdo_maxf(float a, float b)
 {
     return (a > b) ? a : b;
 }
 
-static inline float hgdo_minf(float a, float b)
+HGDO_INLINE float hgdo_minf(float a, float b)
 {
     return (a < b) ? a : b;
 }
 
 /* True when |x| <= limit; false for NaN and +-Inf (every compare with NaN is false). */
-static inline int hgdo_within(float x, float limit)
+HGDO_INLINE int hgdo_within(float x, float limit)
 {
     return fabsf(x) <= limit;
 }
 
-static inline int hgdo_is_finite(float x)
+HGDO_INLINE int hgdo_is_finite(float x)
 {
     return hgdo_within(x, 3.0e38f);
 }
@@ -52,22 +68,61 @@ static inline int hgdo_is_finite(float x)
  * Wrap an angle to [-pi, pi] by subtracting the nearest multiple of 2 pi. The float-to-int
  * conversion is one VCVT on the target (no floorf call); callers keep |x| far below 2^31 rad.
  */
-static inline float hgdo_wrap_pi(float x)
+HGDO_INLINE float hgdo_wrap_pi(float x)
 {
     float turns = x * HGDO_INV_TWO_PI_F;
     int32_t n = (int32_t)(turns + ((turns >= 0.0f) ? 0.5f : -0.5f));
     return x - (float)n * HGDO_TWO_PI_F;
 }
 
-/* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */
-static inline void hgdo_thrust_direction(const float eta[3], float b[3])
+/*
+ * |x| <= limit without the FPU: twice the magnitude's IEEE-754 bit pattern (the sign shifted
+ * out), compared as an unsigned integer with the same of the limit. For non-negative floats
+ * the order of the patterns is the order of the values, and Inf and every NaN lie above any
+ * finite limit, so hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(limit) is exactly
+ * hgdo_within(x, limit) (false for NaN). On the Cortex-M4 it is one CMP with a shifted operand.
+ */
+HGDO_INLINE uint32_t hgdo_float_bits(float x)
 {
-    float sphi = sinf(eta[0]), cphi = cosf(eta[0]);
-    float sth = sinf(eta[1]), cth = cosf(eta[1]);
-    float spsi = sinf(eta[2]), cpsi = cosf(eta[2]);
-    b[0] = cphi * sth * cpsi + sphi * spsi;
-    b[1] = cphi * sth * spsi - sphi * cpsi;
-    b[2] = cphi * cth;
+    union {
+        float f;
+        uint32_t u;
+    } v;
+    v.f = x;
+    return v.u;
 }
+
+HGDO_INLINE uint32_t hgdo_magnitude_bits(float x)
+{
+    return hgdo_float_bits(x) << 1;
+}
+
+/* sin and cos of roll, pitch and yaw, computed once per tick and shared. */
+typedef struct {
+    float sphi, cphi;             /**< sin, cos of phi */
+    float sth, cth;               /**< sin, cos of theta */
+    float spsi, cpsi;             /**< sin, cos of psi */
+} hgdo_trig_t;
+
+HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
+{
+    t->sphi = sinf(eta[0]);
+    t->cphi = cosf(eta[0]);
+    t->sth = sinf(eta[1]);
+    t->cth = cosf(eta[1]);
+    t->spsi = sinf(eta[2]);
+    t->cpsi = cosf(eta[2]);
+}
+
+/* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */
+HGDO_INLINE void hgdo_thrust_direction(const hgdo_trig_t *t, float b[3])
+{
+    b[0] = t->cphi * t->sth * t->cpsi + t->sphi * t->spsi;
+    b[1] = t->cphi * t->sth * t->spsi - t->sphi * t->cpsi;
+    b[2] = t->cphi * t->cth;
+}
+
+/* x4 = H(eta) omega from the shared sin/cos (hgdo_euler_rates computes its own). */
+void hgdo_euler_rates_trig(const hgdo_trig_t *t, const float gyro_radps[3], float eta_dot[3]);
 
 #endif /* HGDO_INTERNAL_H */

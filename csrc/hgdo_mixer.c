@@ -87,7 +87,8 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
     }
 
     float force[4];
-    const float inv_fmax = 1.0f / fmax;
+    const float inv_fmax = c->derived.inv_motor_thrust_max;
+    HGDO_UNROLL
     for (int i = 0; i < 4; i++) {
         /* the clamp only removes rounding: the steps above already fit the range */
         force[i] = hgdo_clampf(collective + mix[i], 0.0f, fmax);
@@ -106,11 +107,12 @@ uint32_t hgdo_mix_plus(const hgdo_controller_t *c, float thrust_n, const float t
                        float motor[4], float *thrust_applied_n, float torque_applied_nm[3])
 {
     const hgdo_params_t *p = &c->params;
+    const hgdo_derived_t *d = &c->derived;
     const float fmax = p->motor_thrust_max_n;
     float kt = p->plus_thrust_coeff;
-    float collective = thrust_n / (4.0f * kt);
-    float arm_term = 1.0f / (2.0f * p->plus_arm_m * kt);
-    float yaw_term = torque_nm[2] / (4.0f * p->plus_torque_coeff);
+    float collective = thrust_n * d->plus_collective_gain; /* T/(4 kT) */
+    float arm_term = d->plus_arm_gain;                     /* 1/(2 l kT) */
+    float yaw_term = torque_nm[2] * d->plus_yaw_gain;      /* tau_z/(4 kQ) */
     float w_sq[4];
     w_sq[0] = collective - torque_nm[1] * arm_term + yaw_term;
     w_sq[1] = collective - torque_nm[0] * arm_term - yaw_term;
@@ -118,15 +120,16 @@ uint32_t hgdo_mix_plus(const hgdo_controller_t *c, float thrust_n, const float t
     w_sq[3] = collective + torque_nm[0] * arm_term - yaw_term;
     uint32_t flags = 0u;
     float force[4];
+    HGDO_UNROLL
     for (int i = 0; i < 4; i++) {
         float f = kt * w_sq[i];
         if (f < 0.0f || f > fmax) {
             flags |= HGDO_FLAG_THRUST_DESAT;
         }
         force[i] = hgdo_clampf(f, 0.0f, fmax);
-        motor[i] = force[i] / fmax;
+        motor[i] = force[i] * d->inv_motor_thrust_max;
     }
-    float kq_over_kt = p->plus_torque_coeff / kt;
+    float kq_over_kt = d->plus_kq_over_kt;
     *thrust_applied_n = force[0] + force[1] + force[2] + force[3];
     torque_applied_nm[0] = p->plus_arm_m * (force[3] - force[1]);
     torque_applied_nm[1] = p->plus_arm_m * (force[2] - force[0]);

@@ -58,6 +58,7 @@ int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, int32_t kind, float eps_s, f
 
 void hgdo_observer_reset(hgdo_observer_t *o)
 {
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         o->dhat[i] = 0.0f;
         o->x_prev[i] = 0.0f;
@@ -75,6 +76,7 @@ void hgdo_observer_reset(hgdo_observer_t *o)
 static void hgdo_ude_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                             const float w[3])
 {
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         if (o->initialised) {
             o->aux[i] = k->ude_x_new * x[i] + k->ude_x_old * o->x_prev[i] + k->a * o->aux[i] -
@@ -96,6 +98,7 @@ static void hgdo_eso_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, c
                             const float w[3])
 {
     const float dt = k->dt;
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         if (!o->initialised) {
             o->aux[i] = x[i];
@@ -119,10 +122,12 @@ void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, con
         hgdo_eso_update(o, k, x, w);
     } else if (o->initialised) {
         /* HGDO (also computed, for the logs, when the law ignores it: observer OFF) */
+        HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
             o->dhat[i] = k->a * o->dhat[i] + k->b * w[i] + k->c * (x[i] - o->x_prev[i]);
         }
     }
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         o->x_prev[i] = x[i];
     }
@@ -159,32 +164,41 @@ int32_t hgdo_ref_coef(hgdo_ref_coef_t *k, float wn_radps, float dt_s)
 void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float cmd[3],
                    float value[3], float rate[3], float accel[3])
 {
+    /* coefficients in locals: the stores below may alias k as far as the compiler knows */
+    const float phi11 = k->phi11, phi12 = k->phi12, phi21 = k->phi21, phi22 = k->phi22;
+    const float wn_sq = k->wn_sq, two_wn = 2.0f * k->wn;
+    float c[3] = {cmd[0], cmd[1], cmd[2]};
     if (!f->initialised) {
         /* Start at the command, at rest: no transient from an arbitrary initial value. */
+        HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            f->value[i] = cmd[i];
+            f->value[i] = c[i];
             f->rate[i] = 0.0f;
         }
         f->initialised = 1;
     } else {
+        HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            float offset = f->value[i] - cmd[i];
+            float offset = f->value[i] - c[i];
             if (i == 2) {
                 offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */
             }
-            float next_offset = k->phi11 * offset + k->phi12 * f->rate[i];
-            f->rate[i] = k->phi21 * offset + k->phi22 * f->rate[i];
-            f->value[i] = cmd[i] + next_offset;
+            float r = f->rate[i];
+            float next_offset = phi11 * offset + phi12 * r;
+            f->rate[i] = phi21 * offset + phi22 * r;
+            f->value[i] = c[i] + next_offset;
         }
         f->value[2] = hgdo_wrap_pi(f->value[2]);
     }
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        float offset = f->value[i] - cmd[i];
+        float v = f->value[i], r = f->rate[i];
+        float offset = v - c[i];
         if (i == 2) {
             offset = hgdo_wrap_pi(offset);
         }
-        value[i] = f->value[i];
-        rate[i] = f->rate[i];
-        accel[i] = -k->wn_sq * offset - 2.0f * k->wn * f->rate[i];
+        value[i] = v;
+        rate[i] = r;
+        accel[i] = -wn_sq * offset - two_wn * r;
     }
 }

@@ -10,10 +10,9 @@
 /* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
 #define HGDO_MIN_COS_THETA 1.0e-3f
 
-void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3])
+void hgdo_euler_rates_trig(const hgdo_trig_t *t, const float gyro_radps[3], float eta_dot[3])
 {
-    float sphi = sinf(eta_rad[0]), cphi = cosf(eta_rad[0]);
-    float sth = sinf(eta_rad[1]), cth = cosf(eta_rad[1]);
+    float sphi = t->sphi, cphi = t->cphi, sth = t->sth, cth = t->cth;
     if (cth >= 0.0f && cth < HGDO_MIN_COS_THETA) {
         cth = HGDO_MIN_COS_THETA;
     } else if (cth < 0.0f && cth > -HGDO_MIN_COS_THETA) {
@@ -27,6 +26,18 @@ void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float e
     eta_dot[2] = yaw_part;
 }
 
+void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3])
+{
+    hgdo_trig_t t;
+    t.sphi = sinf(eta_rad[0]);
+    t.cphi = cosf(eta_rad[0]);
+    t.sth = sinf(eta_rad[1]);
+    t.cth = cosf(eta_rad[1]);
+    t.spsi = 0.0f; /* unused by H(eta) */
+    t.cpsi = 1.0f;
+    hgdo_euler_rates_trig(&t, gyro_radps, eta_dot);
+}
+
 uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t *m,
                            const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
                            hgdo_output_t *out)
@@ -35,6 +46,7 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     const hgdo_derived_t *d = &c->derived;
     uint32_t flags = 0u;
     float u[3];
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         float e = sp->position_m[i] - m->position_m[i];
         float e_dot = sp->velocity_mps[i] - m->velocity_mps[i];
@@ -70,6 +82,7 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
         thrust = hgdo_clampf(thrust, p->thrust_min_n, p->thrust_max_n);
         flags |= HGDO_FLAG_THRUST_LIMIT;
     }
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->u1_mps2[i] = u[i];
     }
@@ -92,6 +105,7 @@ void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],
     f2[0] = d->f2_coef[0] * eta_dot_radps[1] * eta_dot_radps[2];
     f2[1] = d->f2_coef[1] * eta_dot_radps[0] * eta_dot_radps[2];
     f2[2] = d->f2_coef[2] * eta_dot_radps[0] * eta_dot_radps[1];
+    HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         float e = ref_rad[i] - eta_rad[i];
         if (i == 2) {

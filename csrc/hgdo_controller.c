@@ -69,23 +69,26 @@ int32_t hgdo_params_preset(hgdo_params_t *p, int32_t preset)
         p->dhat2_limit_radps2 = 0.0f;
         p->motor_tau_s = 0.0f;
     } else {
-        /* Firmware constants, Foerster 2015 inertia; gains tuned by the project on the
-           reference plant with motor lag (README, "crazyflie preset"). */
+        /* Firmware constants, Foerster 2015 inertia; gains tuned for motor lag 20-70 ms, a
+           100 Hz state estimate and Crazyflie sensor noise by tools/tune_crazyflie.py
+           (docs/tuning.md). Linear-region PD equivalents, K = k/mu + L: roll/pitch (4, 8),
+           yaw (4, 5), x/y (2, 2), z (2.5, 3); peak sensitivity <= 2 in every loop at every lag.
+           eps2 = 10 ms relies on the observer's motor model (50 ms, mid-range). */
         p->mass_kg = 0.029f;
         hgdo_fill3(p->inertia_kgm2, 16.571710e-6f, 16.655602e-6f, 29.261652e-6f);
-        hgdo_fill3(p->lambda1, 1.5f, 1.5f, 1.5f);
-        hgdo_fill3(p->k1, 0.5f, 0.5f, 0.5f);
-        hgdo_fill3(p->gain_l1, 2.0f, 2.0f, 2.5f);
+        hgdo_fill3(p->lambda1, 2.0f, 2.0f, 2.5f);
+        hgdo_fill3(p->k1, 0.4f, 0.4f, 0.4f);
+        hgdo_fill3(p->gain_l1, 1.2f, 1.2f, 2.2f);
         hgdo_fill3(p->mu1, 0.5f, 0.5f, 0.5f);
-        hgdo_fill3(p->lambda2, 6.0f, 6.0f, 4.0f);
-        hgdo_fill3(p->k2, 10.0f, 10.0f, 5.0f);
-        hgdo_fill3(p->gain_l2, 12.0f, 12.0f, 6.0f);
+        hgdo_fill3(p->lambda2, 4.0f, 4.0f, 4.0f);
+        hgdo_fill3(p->k2, 3.0f, 3.0f, 2.0f);
+        hgdo_fill3(p->gain_l2, 5.0f, 5.0f, 3.0f);
         hgdo_fill3(p->mu2, 1.0f, 1.0f, 1.0f);
-        p->eps1 = 0.05f;
-        p->eps2 = 0.05f;
+        p->eps1 = 0.06f;
+        p->eps2 = 0.01f;
         p->dhat1_limit_mps2 = 0.5f * 9.81f;
         p->dhat2_limit_radps2 = 200.0f;
-        p->motor_tau_s = 0.03f;
+        p->motor_tau_s = 0.05f;
     }
     return HGDO_OK;
 }

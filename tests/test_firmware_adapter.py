@@ -127,9 +127,10 @@ def test_null_setpoint_cuts_thrust_and_resets(fw):
 def test_param_write_mid_flight_applies_on_the_next_step(fw):
     hover_state(fw)
     tick = run(fw, Setpoint.hover((0.0, 0.0, 0.5)), 30)
+    preset_eps1 = Params.preset("crazyflie").eps1
     fw.set_param("hgdo.eps1", 0.07)
     # the callback only raised a flag: the running controller is unchanged until it steps
-    assert lib.hgdo_adapter_params().eps1 == pytest.approx(0.05)
+    assert lib.hgdo_adapter_params().eps1 == pytest.approx(preset_eps1)
     fw.step(tick)
     assert lib.hgdo_adapter_params().eps1 == pytest.approx(0.07)
     assert fw.get_log("hgdo.nRejPar") == 0

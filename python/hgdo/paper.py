@@ -330,6 +330,34 @@ def markdown_table(run_: PaperRun, scn: sc.Scenario) -> str:
     return "\n".join(out)
 
 
+def markdown_side_by_side(run_: PaperRun, names: Sequence[str]) -> str:
+    """One compact table for the variants of a lab scenario (e.g. lab and ideal sensing):
+    each cell "simulated (paper)", the paper's five columns, angles against zero as the
+    paper's targets are zero."""
+    scns = [s for s in run_.scenarios if s.name in names]
+    if not scns or not scns[0].paper_table:
+        return ""
+    paper = PAPER_TABLES[scns[0].paper_table]
+    head = ["RMS [m, rad]"] + [f"{c}: sim (paper)" for c in
+                               ("HGDO eps 0.01", "HGDO eps 0.04", "HGDO eps 0.08",
+                                "ESO* (Ref. [10])", "SMC only")]
+    out = [f"**{paper['title'].replace(', hardware', '')}**: simulated beside the paper's "
+           f"hardware values", ""]
+    for scn in scns:
+        sensing = "lab sensing" if scn.noise is not None else "ideal sensing"
+        out += [f"*{scn.name}* ({sensing})", "", "| " + " | ".join(head) + " |",
+                "|" + "---|" * len(head)]
+        for row in ROWS:
+            cells = [row if row in ("x", "y", "z") else f"{row} vs 0"]
+            for key, col in PAPER_COLUMN_OF.items():
+                fs = run_.get(scn.name, key)
+                v = float("nan") if fs is None else _metric(fs.rms, row, "zero")
+                cells.append(f"{_fmt(v, 0).strip()} ({paper[row][col]:.3f})")
+            out.append("| " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out).rstrip()
+
+
 def markdown_noise_table(run_: PaperRun) -> str:
     group = [s for s in run_.scenarios if s.group == "noise"]
     if not group:
@@ -506,14 +534,14 @@ def write_outputs(run_: PaperRun, out_dir: pathlib.Path, text: str, md: str) -> 
                 for fs in run_.of(scn)}}
 
     def clean(x):
-        if isinstance(x, float) and not math.isfinite(x):
-            return None
+        if isinstance(x, float):
+            return float(f"{x:.6g}") if math.isfinite(x) else None
         if isinstance(x, dict):
             return {k: clean(v) for k, v in x.items()}
         if isinstance(x, (list, tuple)):
             return [clean(v) for v in x]
         return x
-    (out_dir / "results.json").write_text(json.dumps(clean(doc), indent=1) + "\n")
+    (out_dir / "results.json").write_text(json.dumps(clean(doc), separators=(",", ":")) + "\n")
     paths.append(out_dir / "results.json")
     return paths
 
@@ -535,7 +563,7 @@ def _plt():
 
 
 def _save(fig, path):
-    """Write a small PNG: rendered at DPI, then reduced to a 64-colour palette."""
+    """Write a small PNG: rendered at DPI, then reduced to a 256-colour palette."""
     import io
 
     import matplotlib.pyplot as plt
@@ -547,7 +575,7 @@ def _save(fig, path):
         from PIL import Image
         buf.seek(0)
         with Image.open(buf) as im:
-            im.convert("RGB").quantize(colors=64, method=Image.Quantize.MEDIANCUT) \
+            im.convert("RGB").quantize(colors=256, method=Image.Quantize.FASTOCTREE) \
                 .save(path, format="PNG", optimize=True)
     except ImportError:  # pragma: no cover - Pillow comes with matplotlib
         pathlib.Path(path).write_bytes(buf.getvalue())
@@ -646,7 +674,19 @@ def fig_trajectory(run_: PaperRun, name: str, path, title: str):
         p = fs.series["position"]
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=COLORS.get(fs.controller), label=fs.label)
         ax2.plot(p[:, 0], p[:, 1], color=COLORS.get(fs.controller), label=fs.label)
+    zs = np.concatenate([sp[:, 2]] + [fs.series["position"][:, 2] for fs in fl])
+    zmid = 0.5 * (float(np.nanmax(zs)) + float(np.nanmin(zs)))
+    half = max(0.1, 0.5 * (float(np.nanmax(zs)) - float(np.nanmin(zs))) + 0.02)
+    ax3.set_zlim(zmid - half, zmid + half)        # no exaggerated millimetres
     ax3.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="3D")
+    scn = next(s for s in run_.scenarios if s.name == name)
+    for dist in scn.disturbances:
+        if isinstance(dist, sc.FanRegion):
+            o, u = np.asarray(dist.fan.origin_m), dist.fan.unit_direction()
+            ax2.annotate("", xy=(o[0] + 0.25 * u[0], o[1] + 0.25 * u[1]), xytext=(o[0], o[1]),
+                         arrowprops=dict(arrowstyle="-|>", color="0.3", lw=1.5))
+            ax2.text(o[0], o[1] - 0.06, f"fan, {dist.fan.speed_mps:.2f} m/s", fontsize=7,
+                     ha="center", color="0.3")
     ax2.set(xlabel="x [m]", ylabel="y [m]", title="top view")
     ax2.axis("equal")
     ax2.legend(loc="upper left", fontsize=6)
@@ -696,22 +736,37 @@ def fig_attitude(run_: PaperRun, name: str, path, title: str):
 
 def fig_ground_effect(run_: PaperRun, path):
     plt = _plt()
-    fl = [f for f in _controllers(run_, "ground_effect")
-          if f.controller in ("hgdo_0.01", "hgdo_0.04", "hgdo_0.08")]
-    if not fl:
+    cols = [(n, t) for n, t in (("ground_effect_ideal", "ideal sensing"),
+                                ("ground_effect", "lab sensing (100 Hz state, noise)"))
+            if any(s.name == n for s in run_.scenarios)]
+    if not cols:
         return None
-    fig, axes = plt.subplots(3, 1, figsize=(10, 5.6), sharex=True)
-    t = fl[0].series["t"]
-    for i, ax in enumerate(axes):
-        ax.plot(t, fl[0].series["d1_true"][:, i], "k", lw=1.4, label="true")
-        for fs in fl:
-            ax.plot(t, fs.series["dhat1"][:, i], color=COLORS[fs.controller], lw=0.6,
-                    alpha=0.8, label=fs.label)
-        ax.set_ylabel(f"$d_{{1{'xyz'[i]}}}$ [m/s$^2$]")
-    axes[0].legend(loc="upper right", ncol=4)
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle("Disturbance estimates at 0.1 m in ground effect, lab sensing "
-                 "(paper Fig. dis_estimation_gr)", fontsize=10)
+    fig, axes = plt.subplots(3, len(cols), figsize=(11, 5.6), sharex=True, squeeze=False)
+    for j, (name, ttl) in enumerate(cols):
+        fl = [f for f in _controllers(run_, name)
+              if f.controller in ("hgdo_0.01", "hgdo_0.04", "hgdo_0.08")]
+        if not fl:
+            continue
+        t = fl[0].series["t"]
+        for i in range(3):
+            ax = axes[i, j]
+            true = fl[0].series["d1_true"][:, i]
+            ax.plot(t, true, "k", lw=1.4, label="true", zorder=5)
+            for fs in fl:
+                est = fs.series["dhat1"][:, i]
+                if j > 0:   # noise swamps a 0.03 m/s^2 effect: show the 1 s running mean
+                    est = np.convolve(est, np.ones(100) / 100.0, mode="same")
+                ax.plot(t, est, color=COLORS[fs.controller], lw=0.8, alpha=0.9,
+                        label=fs.label + (" (1 s mean)" if j > 0 else ""))
+            lo, hi = float(np.min(true)), float(np.max(true))
+            pad = max(0.05, 0.5 * (hi - lo))
+            ax.set_ylim(lo - pad, hi + pad)
+            ax.set_ylabel(f"$d_{{1{'xyz'[i]}}}$ [m/s$^2$]")
+        axes[0, j].set_title(ttl)
+        axes[0, j].legend(loc="upper right", ncol=2)
+        axes[-1, j].set_xlabel("t [s]")
+    fig.suptitle("Disturbance estimates at 0.1 m in ground effect: +0.32 % thrust = "
+                 "0.031 m/s$^2$ on z (paper Fig. dis_estimation_gr)", fontsize=10)
     return _save(fig, path)
 
 
@@ -862,6 +917,8 @@ def reproduce(out_dir: pathlib.Path = pathlib.Path("results/paper"), jobs: Optio
     blocks.append(format_claims(claims(run_)))
     text = "\n\n".join(blocks)
     md_blocks = [markdown_table(run_, s) for s in run_.scenarios if s.group != "noise"]
+    lab = [s.name for s in run_.scenarios if s.paper_table and not s.name.endswith("_ideal")]
+    md_blocks += [markdown_side_by_side(run_, (name, name + "_ideal")) for name in lab]
     if noise:
         md_blocks.append(markdown_noise_table(run_))
     md_blocks.append("\n".join(f"- **{c['verdict']}**: {c['claim']} ({c['source']}): "

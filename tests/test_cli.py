@@ -1,5 +1,6 @@
 """hgdo-sim: the default run, `paper`, `list`, `bench`, single runs and every error path."""
 import importlib.metadata
+import json
 import subprocess
 import sys
 
@@ -38,7 +39,8 @@ def test_paper_command_writes_its_files(capsys, tmp_path):
     for name in ("tables.txt", "tables.md", "rms.csv", "results.json"):
         assert (tmp_path / name).exists()
     assert not list(tmp_path.glob("*.png"))
-    assert '"seed": 4' in (tmp_path / "results.json").read_text()
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["scenarios"]["hover_fan"]["flights"]["smc"]["seed"] == 4
 
 
 def test_list_names_every_scenario_and_controller(capsys):

@@ -244,7 +244,9 @@ int main(int argc, char **argv)
     for (int pass = 0;; pass++) {
         int enough = 1;
         for (int k = 0; k < N_STEP_CASES; k++) {
-            enough = enough && (long)s[k].n >= samples_wanted;
+            /* a kind absent from the first timed pass (inner-only ticks with all loops at
+               500 Hz) stays absent */
+            enough = enough && ((long)s[k].n >= samples_wanted || (pass > 0 && s[k].n == 0));
         }
         if (enough && pass >= 3) {
             break;
@@ -280,7 +282,7 @@ int main(int argc, char **argv)
     /* ---- modules, timed in blocks of BLOCK consecutive calls ---- */
     const hgdo_derived_t *d = &c.derived;
     hgdo_init(&c, &p);
-    while ((long)s[3].n < samples_wanted) { /* observer */
+    while ((long)s[3].n < samples_wanted && n_inner >= BLOCK) { /* observer */
         hgdo_observer_t o;
         hgdo_observer_reset(&o);
         for (uint32_t b = 0; b + BLOCK <= n_inner; b += BLOCK) {
@@ -292,7 +294,7 @@ int main(int argc, char **argv)
             sink = o.dhat[0];
         }
     }
-    while ((long)s[4].n < samples_wanted) { /* SMC position */
+    while ((long)s[4].n < samples_wanted && n_outer >= BLOCK) { /* SMC position */
         for (uint32_t b = 0; b + BLOCK <= n_outer; b += BLOCK) {
             double t0 = now_ns();
             for (int j = 0; j < BLOCK; j++) {
@@ -303,7 +305,7 @@ int main(int argc, char **argv)
             push(&s[4], (now_ns() - t0) / BLOCK);
         }
     }
-    while ((long)s[5].n < samples_wanted) { /* SMC attitude with H(eta) */
+    while ((long)s[5].n < samples_wanted && n_inner >= BLOCK) { /* SMC attitude with H(eta) */
         for (uint32_t b = 0; b + BLOCK <= n_inner; b += BLOCK) {
             double t0 = now_ns();
             for (int j = 0; j < BLOCK; j++) {
@@ -317,7 +319,7 @@ int main(int argc, char **argv)
             sink = out.torque_cmd_nm[0];
         }
     }
-    while ((long)s[6].n < samples_wanted) { /* reference filter */
+    while ((long)s[6].n < samples_wanted && n_inner >= BLOCK) { /* reference filter */
         hgdo_ref_filter_t f;
         memset(&f, 0, sizeof f);
         float v[3], r1[3], r2[3];
@@ -330,7 +332,7 @@ int main(int argc, char **argv)
             sink = v[0] + r2[0];
         }
     }
-    while ((long)s[7].n < samples_wanted) { /* mixer */
+    while ((long)s[7].n < samples_wanted && n_inner >= BLOCK) { /* mixer */
         float motor[4], thrust_app, torque_app[3];
         for (uint32_t b = 0; b + BLOCK <= n_inner; b += BLOCK) {
             double t0 = now_ns();
@@ -350,7 +352,9 @@ int main(int argc, char **argv)
     }
 
     for (int k = 0; k < N_CASES; k++) {
-        qsort(s[k].v, s[k].n, sizeof(double), compare_double);
+        if (s[k].n > 0) {
+            qsort(s[k].v, s[k].n, sizeof(double), compare_double);
+        }
     }
     double mean = mean_sum / (double)mean_ticks;
     if (json) {
@@ -360,6 +364,10 @@ int main(int argc, char **argv)
                HGDO_BENCH_OPT, HGDO_BENCH_FLAGS, __VERSION__, path, n, p.observer, p.mixer,
                p.outer_rate_hz, overhead, mean);
         for (int k = 0; k < N_CASES; k++) {
+            if (s[k].n == 0) {
+                printf("%s\"%s\": null", k ? ", " : "", case_names[k]);
+                continue;
+            }
             printf("%s\"%s\": {\"samples\": %zu, \"min_ns\": %.2f, \"median_ns\": %.2f, "
                    "\"p99_ns\": %.2f}", k ? ", " : "", case_names[k], s[k].n, s[k].v[0],
                    pct(&s[k], 0.5), pct(&s[k], 0.99));
@@ -373,6 +381,10 @@ int main(int argc, char **argv)
                p.outer_rate_hz, overhead);
         printf("%-36s %9s %9s %9s %9s\n", "case", "samples", "min ns", "median ns", "p99 ns");
         for (int k = 0; k < N_CASES; k++) {
+            if (s[k].n == 0) {
+                printf("%-36s %9s\n", case_text[k], "none");
+                continue;
+            }
             printf("%-36s %9zu %9.1f %9.1f %9.1f\n", case_text[k], s[k].n, s[k].v[0],
                    pct(&s[k], 0.5), pct(&s[k], 0.99));
         }

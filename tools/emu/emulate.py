@@ -56,8 +56,12 @@ _DOUBLE_LIBM = {
     "floor", "ceil", "round", "trunc", "fmod", "fmin", "fmax", "copysign", "ldexp", "frexp",
     "modf", "scalbn", "nearbyint", "rint", "lround", "fma", "sincos",
 }
-_SOFT_DOUBLE = re.compile(r"^(__aeabi_d\w+|__aeabi_[iul]+2d|__aeabi_f2d|__\w+df\d?|__\w+df\w*2"
-                          r"|__(ieee754|kernel)_\w*[^f])$")
+# libgcc's soft-float double helpers (__adddf3, __aeabi_dmul, __extendsfdf2, __fixdfsi,
+# __floatsidf, ...) and newlib's double internals (__ieee754_sqrt, __kernel_sin, __math_invalid);
+# their float versions end in "f" (__math_invalidf, __kernel_sinf).
+_SOFT_DOUBLE = re.compile(r"^(__aeabi_d\w+|__aeabi_[iul]+2d|__aeabi_f2d|__\w*df[23]"
+                          r"|__fix(uns)?df\w+|__float\w*df|__trunc\w*df\w*|__extend\w*df2"
+                          r"|__(ieee754|kernel|math)_\w*[^f])$")
 
 
 def is_double_routine(name: str) -> bool:
@@ -506,52 +510,77 @@ def qemu_available() -> bool:
     return shutil.which("qemu-system-arm") is not None
 
 
+def _qemu_pcs(image: Image, mailbox: bytes, stream: bytes, stream_addr: int,
+              timeout_s: float):
+    """Run the image in QEMU; yields the address of every executed instruction."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        (tmp / "mailbox.bin").write_bytes(mailbox)
+        log = tmp / "exec.log"
+        cmd = ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+               "-serial", "none", "-semihosting-config", "enable=on,target=native",
+               "-kernel", str(image.path),
+               "-device", f"loader,file={tmp / 'mailbox.bin'},addr={image.addr('emu_mailbox'):#x},"
+                          "force-raw=on"]
+        if stream:
+            (tmp / "stream.bin").write_bytes(stream)
+            cmd += ["-device", f"loader,file={tmp / 'stream.bin'},addr={stream_addr:#x},"
+                               "force-raw=on"]
+        # one instruction per translation block, no chaining: the exec log then has one line
+        # per executed instruction, failed IT-block instructions included
+        cmd += ["-singlestep", "-d", "exec,nochain", "-D", str(log)]
+        subprocess.run(cmd, check=True, timeout=timeout_s, stdin=subprocess.DEVNULL,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        pat = re.compile(rb"^Trace \d+: 0x[0-9a-f]+ \[[0-9a-f]+/([0-9a-f]+)/")
+        with open(log, "rb") as fh:
+            for line in fh:
+                mo = pat.match(line)
+                if mo:
+                    yield int(mo.group(1), 16)
+
+
+def _count_calls(pcs, entry: int, ret: int) -> List[int]:
+    counts: List[int] = []
+    on = False
+    count = 0
+    for pc in pcs:
+        if pc == entry:
+            on, count = True, 0
+        elif pc == ret and on:
+            counts.append(count)
+            on = False
+            continue
+        if on:
+            count += 1
+    return counts
+
+
 def qemu_count(image: Image, params: bytes, meas: bytes, sps: bytes, n: int,
                first_tick: int = 1, timeout_s: float = 300.0) -> List[int]:
     """Instructions per hgdo_step call under qemu-system-arm -M netduinoplus2 (n small: the
     stream goes to SRAM)."""
-    step_entry = image.addr("hgdo_step")
-    step_return = image.step_return_address()
     data_base = RAM[0] + 0x8000
     stack_room = 0x4000  # the harness paints the 8 KiB below its frame
     if data_base + len(meas) + len(sps) > RAM[0] + RAM[1] - stack_room:
         raise ValueError("stream too long for the SRAM of netduinoplus2")
     if image.addr("__bss_end") > data_base:
         raise ValueError("image .bss overlaps the stream area")
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = pathlib.Path(tmp)
-        mb = mailbox_bytes(MODE_TICKS, n, first_tick, data_base, data_base + len(meas), 0, params)
-        (tmp / "mailbox.bin").write_bytes(mb)
-        (tmp / "stream.bin").write_bytes(meas + sps)
-        log = tmp / "exec.log"
-        cmd = ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
-               "-serial", "none", "-semihosting-config", "enable=on,target=native",
-               "-kernel", str(image.path),
-               "-device", f"loader,file={tmp / 'mailbox.bin'},addr={image.addr('emu_mailbox'):#x},"
-                          "force-raw=on",
-               "-device", f"loader,file={tmp / 'stream.bin'},addr={data_base:#x},force-raw=on",
-               "-singlestep", "-d", "exec,nochain", "-D", str(log)]
-        subprocess.run(cmd, check=True, timeout=timeout_s, stdin=subprocess.DEVNULL,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        pat = re.compile(rb"^Trace \d+: 0x[0-9a-f]+ \[[0-9a-f]+/([0-9a-f]+)/")
-        ticks: List[int] = []
-        on = False
-        count = 0
-        with open(log, "rb") as fh:
-            for line in fh:
-                mo = pat.match(line)
-                if not mo:
-                    continue
-                pc = int(mo.group(1), 16)
-                if pc == step_entry:
-                    on, count = True, 0
-                elif pc == step_return and on:
-                    ticks.append(count)
-                    on = False
-                    continue
-                if on:
-                    count += 1
-    return ticks
+    mb = mailbox_bytes(MODE_TICKS, n, first_tick, data_base, data_base + len(meas), 0, params)
+    pcs = _qemu_pcs(image, mb, meas + sps, data_base, timeout_s)
+    return _count_calls(pcs, image.addr("hgdo_step"), image.step_return_address())
+
+
+def qemu_known_loop(image: Image, n: int = 10, timeout_s: float = 60.0) -> int:
+    """Instructions of emu_known_loop(n) under QEMU (expected: known_loop_expected(n))."""
+    import capstone
+    md = capstone.Cs(capstone.CS_ARCH_ARM, capstone.CS_MODE_THUMB | capstone.CS_MODE_MCLASS)
+    entry = image.addr("emu_known_loop")
+    main_addr, main_size = image.symbols["main"]
+    ret = next(i.address + i.size for i in md.disasm(image.code(main_addr, main_size), main_addr)
+               if i.mnemonic.startswith("bl") and i.op_str == f"#{entry:#x}")
+    mb = mailbox_bytes(MODE_KNOWN_LOOP, n, 0, 0, 0, 0, b"\0" * RESULTS.size)
+    counts = _count_calls(_qemu_pcs(image, mb, b"", 0, timeout_s), entry, ret)
+    return counts[0] if counts else -1
 
 
 # ---- a small CLI for manual use --------------------------------------------------------------

@@ -566,8 +566,12 @@ def _save(fig, path):
     """Write a small PNG: rendered at DPI, then reduced to a 256-colour palette."""
     import io
 
+    import warnings
+
     import matplotlib.pyplot as plt
-    fig.tight_layout()
+    with warnings.catch_warnings():   # a short flight can leave too little room: keep going
+        warnings.simplefilter("ignore", UserWarning)
+        fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, dpi=DPI, format="png")
     plt.close(fig)

@@ -89,6 +89,12 @@ def final_z(sitl_output):
 
 def test_fly_flies_and_logs_a_lemniscate_against_the_sitl(tmp_path):
     with SitlProcess() as sitl:
+        # a session before the flight: cflib's close_link leaves a streamed (zero) setpoint
+        # that outranks the high-level commander, which hgdo-fly must hand control back to
+        listing = subprocess.run([sys.executable, "-m", "hgdo.fly", "params", "list", "--uri",
+                                  sitl.uri, "--cache", ""], capture_output=True, text=True,
+                                 timeout=40)
+        assert listing.returncode == 0, listing.stdout + listing.stderr
         code, out = run_fly(sitl.uri, tmp_path, "--period", "6", "--set", "eps1=0.06",
                             "--preset", "crazyflie", *FAST[:-1], timeout_s=70)
         sitl_out = sitl.stop()

@@ -10,7 +10,6 @@ when cflib (pip install '.[fly]') is missing.
 from __future__ import annotations
 
 import faulthandler
-import os
 import queue
 import random
 import re
@@ -243,7 +242,8 @@ def test_malformed_packets_are_dropped_or_answered_never_fatal():
             for _ in range(3000):                     # and random junk on every port
                 link.send_raw(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 32))))
             time.sleep(0.3)
-            assert link.ask(15, 1, b"\0", prefix=b"")[:18] == b"Bitcraze Crazyflie"   # still answering
+            # still answering
+            assert link.ask(15, 1, b"\0", prefix=b"")[:18] == b"Bitcraze Crazyflie"
         finally:
             link.close()
         assert sitl.proc.poll() is None

@@ -359,7 +359,10 @@ class CrazyflieLink:
                             f"{LOG_MIN_PERIOD_MS} ms")
         started: Dict[int, threading.Event] = {}
         for index, (block_name, names) in enumerate(blocks):
-            size = sum(_LOG_SIZES[self.log_type(n)] for n in names)
+            try:
+                size = sum(_LOG_SIZES[self.log_type(n)] for n in names)
+            except KeyError as exc:
+                raise LinkError(f"log block {block_name}: {exc.args[0]}") from None
             if size > LOG_MAX_BYTES:
                 raise LinkError(f"log block {block_name}: {size} bytes, more than "
                                 f"{LOG_MAX_BYTES}")

@@ -471,7 +471,8 @@ class HighLevelCommander:
             return errno.EINVAL
         result = self.planner.takeoff(self.pos, self.yaw, height, hover_yaw, duration, t)
         if result == 0:
-            self.last_event = f"takeoff to {height:.2f} m in {duration:.1f} s"
+            shown = round(height, 2) or 0.0             # no "-0.00"
+            self.last_event = f"takeoff to {shown:.2f} m in {duration:.1f} s"
         return result
 
     def _land(self, command, a, t) -> int:
@@ -494,7 +495,8 @@ class HighLevelCommander:
             return errno.EINVAL
         result = self.planner.land(self.pos, self.yaw, height, hover_yaw, duration, t)
         if result == 0:
-            self.last_event = f"land to {height:.2f} m in {duration:.1f} s"
+            shown = round(height, 2) or 0.0
+            self.last_event = f"land to {shown:.2f} m in {duration:.1f} s"
         return result
 
     def _go_to(self, command, a, t) -> int:

@@ -35,7 +35,6 @@ import csv
 import datetime
 import json
 import math
-import os
 import pathlib
 import signal
 import sys
@@ -462,7 +461,7 @@ class Flyer:
     def z(self) -> float:
         return float(self.rec.value("stateEstimate.z"))
 
-    # ---- phases ----------------------------------------------------------------------------------
+    # ---- phases ------------------------------------------------------------------------------
     def preflight(self) -> None:
         from .crazyflie_link import BIT_CRASHED, BIT_LOCKED, BIT_TUMBLED, LinkError
         if not self.wait_until(lambda: len(self.rec.rows) >= 5, 2.0):
@@ -511,6 +510,10 @@ class Flyer:
                                  a.takeoff_time)
             self._stream_hold((x0, y0, a.height), a.settle)
         else:
+            # a streamed setpoint outranks the high-level commander until this (and cflib's
+            # close_link sends one: the previous session's goodbye would block the take-off)
+            self.link.notify_setpoint_stop()
+            time.sleep(0.02)
             self.link.takeoff(a.height + self.home[2], a.takeoff_time)
             self.wait(a.takeoff_time + a.settle)
         if self.z() < self.home[2] + 0.5 * a.height:
@@ -567,15 +570,18 @@ class Flyer:
             self._stream_segment(lambda u: (x, y, z + (ground - z) * _smoothstep(u)[1]),
                                  a.land_time)
             self.wait_until(lambda: self.z() < ground + 0.05, 2.0)
+            self.link.send_stop()
+            self.in_flight.clear()                 # motors off from here on
+            self.rec.phase = "landed"
             self._stream_stop_until_landed()
         else:
             self.link.land(self.home[2], a.land_time)
             self.wait(a.land_time)
             self.wait_until(lambda: self.z() < self.home[2] + 0.05, 2.0)
             self.link.hl_stop()
+            self.in_flight.clear()                 # motors off from here on
+            self.rec.phase = "landed"
             self._wait_not_flying()
-        self.in_flight.clear()
-        self.rec.phase = "landed"
 
     def stop_motors(self) -> None:
         """Motors off now: stop the high-level commander and send the stop setpoint."""
@@ -814,7 +820,7 @@ def build_fly_parser() -> argparse.ArgumentParser:
 
 
 def _connect(args):
-    from .crazyflie_link import CrazyflieLink, LinkError, quiet_cflib_logging
+    from .crazyflie_link import CrazyflieLink, quiet_cflib_logging
     quiet_cflib_logging()
     link = CrazyflieLink(args.uri, args.cache or None)
     say(f"connecting to {link.uri} (timeout {args.connect_timeout:g} s)")
@@ -953,7 +959,6 @@ def build_params_parser() -> argparse.ArgumentParser:
 def params_main(argv: Sequence[str]) -> int:
     ap = build_params_parser()
     args = ap.parse_args(argv)
-    from .crazyflie_link import LinkError
     writes = []
     if args.command == "set":
         try:
@@ -963,6 +968,7 @@ def params_main(argv: Sequence[str]) -> int:
         if not writes:
             ap.error("nothing to set: give NAME=VALUE, --preset or --file")
     link = None
+    from .crazyflie_link import LinkError
     try:
         link = _connect(args)
         check_firmware(link)

@@ -55,7 +55,6 @@ import argparse
 import errno
 import json
 import math
-import os
 import pathlib
 import select
 import signal
@@ -69,8 +68,8 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from . import crtp_planner
-from .crtp_toc import (LOG_FLOAT, LOG_FP16, LOG_INT8, LOG_INT32, LOG_TYPES, LOG_UINT8,
-                       LOG_UINT16, LOG_UINT32, PARAM_CORE, PARAM_EXTENDED, PARAM_FLOAT,
+from .crtp_toc import (LOG_FLOAT, LOG_INT8, LOG_INT32, LOG_TYPES, LOG_UINT8,
+                       LOG_UINT16, PARAM_CORE, PARAM_EXTENDED, PARAM_FLOAT,
                        PARAM_PERSISTENT, PARAM_RONLY, PARAM_TYPES, PARAM_UINT8, PARAM_UINT16,
                        PARAM_UINT32, Toc, log_convert, type_size)
 from .plant import Plant, PlantParams
@@ -688,8 +687,9 @@ class Vehicle:
 class Sitl:
     """The UDP server and the real-time loop around a :class:`Vehicle`."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 19850, vehicle: Optional[Vehicle] = None,
-                 emit: Callable[[str], None] = None, link_drop_after_s: Optional[float] = None,
+    def __init__(self, host: str = "127.0.0.1", port: int = 19850,
+                 vehicle: Optional[Vehicle] = None, emit: Callable[[str], None] = None,
+                 link_drop_after_s: Optional[float] = None,
                  exit_after_s: Optional[float] = None, **vehicle_kwargs):
         self._print = emit or (lambda msg: print(msg, flush=True))
         self.vehicle = vehicle or Vehicle(emit=self._print, **vehicle_kwargs)
@@ -1369,10 +1369,11 @@ def main(argv=None) -> int:
         forces.append(sim.sinusoidal_force(plant_params.mass))
     if args.force is not None:
         forces.append(sim.constant_force(args.force))
-    force_fn = None
-    if forces:
-        def force_fn(t, forces=forces):
-            return tuple(sum(f(t)[i] for f in forces) for i in range(3))
+
+    def total_force(t, forces=forces):
+        return tuple(sum(f(t)[i] for f in forces) for i in range(3))
+
+    force_fn = total_force if forces else None
     try:
         server = Sitl(args.host, args.port, plant_params=plant_params, noise=noise,
                       state_rate_hz=args.state_rate, seed=args.seed,

@@ -842,7 +842,8 @@ def fig_realistic(run_: PaperRun, path):
     axes[0].set(xlabel="t [s]", ylabel="|x_d - x| [m]", title="tracking error")
     axes[0].legend(loc="lower right", fontsize=6, ncol=2)
     a = next((f for f in fl if f.controller == "hgdo_0.04"), fl[0])
-    axes[1].plot(a.series["t"], a.series["d1_true"][:, 0], "k", lw=1.2, label="true")
+    axes[1].plot(a.series["t"], a.series["d1_true"][:, 0], "k", lw=1.2, label="true",
+                 zorder=5)
     axes[1].plot(a.series["t"], a.series["dhat1"][:, 0], color="C1", lw=0.6,
                  label=f"{a.label} estimate")
     axes[1].set(xlabel="t [s]", ylabel="$d_{1x}$ [m/s$^2$]", title="estimate (x)")

@@ -373,3 +373,20 @@ def test_persistent_parameters_survive_a_restart(tmp_path):
             assert link.persistent_state("hgdo.eps2")[0] is False
         finally:
             link.close()
+
+
+def test_the_sitl_also_runs_in_a_thread_of_the_test_process():
+    # the adapter's statics are per process: the thread must be stopped before other tests
+    # drive hgdo.firmware again, which the context manager does
+    from hgdo.sitl import Sitl
+    lines = []
+    with Sitl("127.0.0.1", 0, emit=lines.append, noise=None) as sitl:
+        link = RawLink((sitl.host, sitl.port))
+        try:
+            assert link.ask(15, 1, b"\0", prefix=b"")[:18] == b"Bitcraze Crazyflie"
+            assert link.ask(13, 1, b"\0") == b"\0" + struct.pack("<i", 12)
+        finally:
+            link.close()
+    assert not sitl.thread.is_alive()
+    assert any("listening on" in line for line in lines)
+    assert any(line.startswith("[t=") and "stopped:" in line for line in lines)

@@ -479,7 +479,8 @@ class Flyer:
                     raise LinkError(f"the Crazyflie is {what}")
         self.home = tuple(float(self.rec.value(f"stateEstimate.{a}")) for a in "xyz")
         if "kalman.resetEstimation" in self.link.param_names("kalman"):
-            self.link.write_param("kalman.resetEstimation", 1)
+            self.link.write_param("kalman.resetEstimation", 1)     # as cflib's examples
+            time.sleep(0.1)
             self.link.write_param("kalman.resetEstimation", 0)
             self.wait(self.args.estimator_settle)
             self.home = tuple(float(self.rec.value(f"stateEstimate.{a}")) for a in "xyz")
@@ -801,8 +802,8 @@ def build_fly_parser() -> argparse.ArgumentParser:
     ap.add_argument("--takeoff-time", type=float, default=2.0, help="take-off time [s] (2)")
     ap.add_argument("--settle", type=float, default=1.0, help="hover after take-off [s] (1)")
     ap.add_argument("--land-time", type=float, default=2.0, help="landing time [s] (2)")
-    ap.add_argument("--estimator-settle", type=float, default=1.0,
-                    help="wait after resetting the Kalman filter [s] (1)")
+    ap.add_argument("--estimator-settle", type=float, default=2.0,
+                    help="wait after resetting the Kalman filter [s] (2)")
     ap.add_argument("--max-error", type=float, default=0.5,
                     help="land if the position is this far from the setpoint for 0.3 s [m]")
     ap.add_argument("--min-vbat", type=float, default=3.6,

@@ -47,6 +47,20 @@ are dropped or answered as the firmware would; where the firmware would read sta
 packet buffer or assert, the SITL drops the packet instead and counts it. Nothing a client
 sends can stop the server.
 
+Deliberate differences from the firmware, besides those drops: high-level commands with
+non-finite arguments or a non-positive duration answer EINVAL (the firmware would plan with
+them); compressed trajectories and spirals answer ENOEXEC; the full-state, CPPM and
+altitude-hold setpoints are not decoded and act as the stop setpoint (every unknown type
+does, as in the firmware); log variables given by memory address read 0; a memory-info
+request for an unknown memory gets a short answer (the firmware asserts); the TOC CRCs are
+our own; there is one memory (the trajectory memory), no console output, a constant 4.0 V
+battery, ``crtp.rxRate``/``txRate`` read 0, and the Kalman variances only decay after
+``kalman.resetEstimation``. Any controller other than the out-of-tree one (``stabilizer.
+controller`` 1..5) is not simulated: the motors stay off while it is selected. The link is
+always "connected" once a client has sent a packet (the newest client address gets the
+answers); localhost UDP neither loses nor delays packets unless ``--fault-link-drop-after``
+says so.
+
 Run ``python -m hgdo.sitl --help``. In tests, ``Sitl(...).start()`` runs it in a thread.
 """
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""CI gate on the controller's cost on the Crazyflie's Cortex-M4 (docs/cost.md).
+"""CI gate on the controller's cost on the Crazyflie's Cortex-M4 (README, "What it costs").
 
 Deterministic figures only, no timing: the firmware's objects (the Cortex-M4 CMake build,
 firmware flags, newlib-nano libm) are linked into the bare-metal image of tools/emu and run in

@@ -1,5 +1,5 @@
 """Every scenario flies with every controller of its lineup and the reproduction writes its
-outputs (shortened flights; the 40 s numbers are in docs/results.md)."""
+outputs (shortened flights; the 40 s numbers are in the README, "Results")."""
 import csv
 import json
 import math

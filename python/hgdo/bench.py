@@ -1,6 +1,6 @@
 """hgdo-bench: what the controller costs, on this PC and on the Crazyflie's Cortex-M4.
 
-One command runs every figure of docs/cost.md and prints one table per part, with the machine,
+One command runs every figure of the README section "What it costs" and prints one table per part, with the machine,
 the compilers, the flags and the git commit in the header, and writes all of it as JSON:
 
 * host (C): ``bench_step`` (core at -O2) and ``bench_step_os`` (core at the firmware's -Os)

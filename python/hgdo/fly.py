@@ -294,7 +294,7 @@ def check_firmware(link) -> None:
             f"{' or '.join(missing)} group in its tables). Build firmware_patch/ and flash it: "
             "make -C firmware_patch CRAZYFLIE_BASE=/path/to/crazyflie-firmware, then "
             f"cfloader flash firmware_patch/build/cf2.bin stm32-fw -w {link.uri} "
-            "(see docs/fly.md, 'Flash').")
+            "(see the README, 'Fly it', 'Flash').")
     for name in ("stabilizer.controller",):
         link.param_info(name)
 

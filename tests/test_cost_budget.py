@@ -14,10 +14,11 @@ import importlib.util
 import json
 import pathlib
 import shutil
-import sys
 
 import numpy as np
 import pytest
+
+from hgdo.bench import load_module as _load  # the bench's own module loader
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BUDGET = json.loads((ROOT / "bench" / "budget.json").read_text())
@@ -26,12 +27,6 @@ MISSING = [t for t in ("cmake", "arm-none-eabi-gcc") if shutil.which(t) is None]
 pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".join(MISSING))
 
 
-def _load(path: pathlib.Path, name: str):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture(scope="module")

@@ -72,6 +72,25 @@ if(CMAKE_CROSSCOMPILING)
     -Wl,-Map=${CMAKE_BINARY_DIR}/hgdo_emu.map)
   set_target_properties(hgdo_emu.elf PROPERTIES LINK_DEPENDS
     ${CMAKE_SOURCE_DIR}/tools/emu/link.ld)
+  # hgdo as flown: controllerOutOfTree (the adapter above + the core) called per tick as
+  # stabilizer.c calls it, on the project's firmware-type mirrors compiled for the target (the
+  # vehicle's ARM layout, 1-byte enums; harness_controller.c asserts it).
+  add_executable(hgdo_emu_flown.elf tools/emu/startup.S tools/emu/harness_controller.c
+    tools/emu/firmware_stubs.c)
+  target_include_directories(hgdo_emu_flown.elf PRIVATE csrc firmware_patch/src
+    firmware_patch/host/include)
+  target_compile_options(hgdo_emu_flown.elf PRIVATE ${HGDO_M4_FLAGS} ${HGDO_WARNINGS}
+    ${HGDO_FP_FLAGS} -fno-strict-aliasing -ffunction-sections -fdata-sections)
+  target_compile_definitions(hgdo_emu_flown.elf PRIVATE CRAZYFLIE_FW EMU_HGDO_ADAPTER
+    EMU_CONTROLLER_INIT=controllerOutOfTreeInit EMU_CONTROLLER_TEST=controllerOutOfTreeTest
+    EMU_CONTROLLER_STEP=controllerOutOfTree)
+  set_target_properties(hgdo_emu_flown.elf PROPERTIES C_STANDARD 11 C_EXTENSIONS ON)
+  target_link_libraries(hgdo_emu_flown.elf PRIVATE hgdo_adapter_m4 hgdo_m4 m)
+  target_link_options(hgdo_emu_flown.elf PRIVATE ${HGDO_M4_FLAGS} -nostartfiles
+    -T${CMAKE_SOURCE_DIR}/tools/emu/link.ld -Wl,--gc-sections
+    -Wl,-Map=${CMAKE_BINARY_DIR}/hgdo_emu_flown.map)
+  set_target_properties(hgdo_emu_flown.elf PROPERTIES LINK_DEPENDS
+    ${CMAKE_SOURCE_DIR}/tools/emu/link.ld)
   return()
 endif()
 

@@ -252,31 +252,136 @@ class Image:
                 return data[address - base:address - base + size]
         raise KeyError(hex(address))
 
-    def step_return_address(self) -> int:
-        """The instruction after the call of hgdo_step in emu_run_ticks."""
+    def step_return_address(self, entry: str = "hgdo_step") -> int:
+        """The instruction after the call of ``entry`` (the counted function) in
+        emu_run_ticks."""
         import capstone
         md = capstone.Cs(capstone.CS_ARCH_ARM, capstone.CS_MODE_THUMB | capstone.CS_MODE_MCLASS)
-        step = self.addr("hgdo_step")
+        step = self.addr(entry)
         for f in self.funcs:
             if f.name.startswith("emu_run_ticks"):
                 for insn in md.disasm(self.code(f.start, f.end - f.start), f.start):
                     if insn.mnemonic.startswith("bl") and insn.op_str == f"#{step:#x}":
                         return insn.address + insn.size
-        raise RuntimeError("no call of hgdo_step found in emu_run_ticks")
+        raise RuntimeError(f"no call of {entry} found in emu_run_ticks")
 
 
 def build_image(build_dir: pathlib.Path, source_dir: pathlib.Path = ROOT,
-                quiet: bool = True) -> pathlib.Path:
-    """Configure (once) and build the Cortex-M4 image; returns the ELF's path."""
+                quiet: bool = True, target: str = "hgdo_emu.elf") -> pathlib.Path:
+    """Configure (once) and build a Cortex-M4 image (``hgdo_emu.elf``: hgdo_step alone;
+    ``hgdo_emu_flown.elf``: controllerOutOfTree, adapter + core); returns the ELF's path."""
     build_dir = pathlib.Path(build_dir)
     out = subprocess.DEVNULL if quiet else None
     if not (build_dir / "CMakeCache.txt").exists():
         subprocess.run(["cmake", "-S", str(source_dir), "-B", str(build_dir),
                         f"-DCMAKE_TOOLCHAIN_FILE={source_dir / 'cmake' / 'arm-none-eabi.cmake'}"],
                        check=True, stdout=out)
-    subprocess.run(["cmake", "--build", str(build_dir), "--target", "hgdo_emu.elf", "check_m4"],
+    subprocess.run(["cmake", "--build", str(build_dir), "--target", target, "check_m4"],
                    check=True, stdout=out)
-    return build_dir / "hgdo_emu.elf"
+    return build_dir / target
+
+
+# ---- stock controllers of a firmware checkout (hgdo-bench --firmware) -----------------------
+# The entry points the firmware's controller table (controller.c) calls, per controller:
+# (init, test, update). Built from the checkout at bench time into a temporary folder.
+STOCK_CONTROLLERS = {
+    "PID": ("controllerPidInit", "controllerPidTest", "controllerPid"),
+    "Mellinger": ("controllerMellingerFirmwareInit", "controllerMellingerFirmwareTest",
+                  "controllerMellingerFirmware"),
+    "INDI": ("controllerINDIInit", "controllerINDITest", "controllerINDI"),
+    "Brescianini": ("controllerBrescianiniInit", "controllerBrescianiniTest",
+                    "controllerBrescianini"),
+    "Lee": ("controllerLeeFirmwareInit", "controllerLeeFirmwareTest", "controllerLeeFirmware"),
+}
+# Their sources and what they call (PID/INDI loops, filters, num), relative to the checkout.
+STOCK_SOURCES = [f"src/modules/src/controller/{name}.c" for name in (
+    "controller_pid", "attitude_pid_controller", "position_controller_pid",
+    "controller_mellinger", "controller_indi", "position_controller_indi",
+    "controller_brescianini", "controller_lee")] + [
+    "src/utils/src/pid.c", "src/utils/src/filter.c", "src/utils/src/num.c"]
+# The include folders of the firmware's Makefile (INCLUDES) that these sources reach.
+STOCK_INCLUDES = [
+    "src/config", "src/platform/interface", "src/deck/interface", "src/deck/drivers/interface",
+    "src/drivers/interface", "src/drivers/bosch/interface", "src/drivers/esp32/interface",
+    "src/hal/interface", "src/modules/interface", "src/modules/interface/kalman_core",
+    "src/modules/interface/lighthouse", "src/modules/interface/outlierfilter",
+    "src/modules/interface/cpx", "src/modules/interface/p2pDTR",
+    "src/modules/interface/controller", "src/modules/interface/estimator", "src/utils/interface",
+    "src/utils/interface/kve", "src/utils/interface/lighthouse", "src/utils/interface/tdoa",
+    "vendor/FreeRTOS/include", "vendor/FreeRTOS/portable/GCC/ARM_CM4F",
+    "vendor/CMSIS/CMSIS/Core/Include", "vendor/CMSIS/CMSIS/DSP/Include",
+    "src/lib/CMSIS/STM32F4xx/Include", "src/lib/STM32F4xx_StdPeriph_Driver/inc"]
+# The firmware's compile flags (Makefile ARCH_CFLAGS, release -Os, tools/kbuild KBUILD_CFLAGS
+# and KBUILD_CPPFLAGS) and the Kconfig choices of a default cf2 build (cf2_defconfig with the
+# defaults: battery-compensated thrust, 2.1+ propellers).
+STOCK_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16",
+               "-fno-math-errno", "-DARM_MATH_CM4", "-D__FPU_PRESENT=1", "-mfp16-format=ieee",
+               "-DSTM32F4XX", "-DSTM32F40_41xxx", "-DHSE_VALUE=8000000",
+               "-DUSE_STDPERIPH_DRIVER", "-Os", "-D__firmware__", "-fno-exceptions",
+               "-fno-strict-aliasing", "-ffunction-sections", "-fdata-sections", "-std=gnu11",
+               "-DCRAZYFLIE_FW", "--specs=nano.specs"]
+STOCK_KCONFIG = ("CONFIG_PLATFORM_CF2", "CONFIG_ENABLE_THRUST_BAT_COMPENSATED",
+                 "CONFIG_CRAZYFLIE_21_PLUS")
+
+
+def firmware_commit(firmware_dir: pathlib.Path) -> str:
+    """The checkout's tag/commit (git describe), or "unknown"."""
+    try:
+        out = subprocess.run(["git", "-C", str(firmware_dir), "describe", "--tags", "--always",
+                              "--dirty"], capture_output=True, text=True, check=True).stdout
+        rev = subprocess.run(["git", "-C", str(firmware_dir), "rev-parse", "--short=8", "HEAD"],
+                             capture_output=True, text=True, check=True).stdout
+        return f"{out.strip()} ({rev.strip()})"
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def build_stock_images(firmware_dir: pathlib.Path, build_dir: pathlib.Path,
+                       source_dir: pathlib.Path = ROOT,
+                       names: Sequence[str] = tuple(STOCK_CONTROLLERS)) -> Dict[str, pathlib.Path]:
+    """Compile the stock controllers of a firmware checkout with the firmware's flags and link
+    one image per controller with harness_controller.c; returns name -> ELF. Everything lands in
+    build_dir (use a temporary folder: it holds objects built from GPL firmware code)."""
+    firmware_dir = pathlib.Path(firmware_dir).resolve()
+    build_dir = pathlib.Path(build_dir)
+    missing = [s for s in STOCK_SOURCES if not (firmware_dir / s).exists()]
+    if missing:
+        raise FileNotFoundError(f"{firmware_dir} is not a crazyflie-firmware checkout "
+                                f"(no {missing[0]})")
+    gen = build_dir / "generated"
+    gen.mkdir(parents=True, exist_ok=True)
+    (gen / "autoconf.h").write_text("/* the Kconfig choices of a default cf2 build */\n" +
+                                    "".join(f"#define {c} 1\n" for c in STOCK_KCONFIG))
+    cc = "arm-none-eabi-gcc"
+    incs = [f"-I{firmware_dir / d}" for d in STOCK_INCLUDES] + [f"-I{gen}"]
+    flags = STOCK_FLAGS + ["-include", "autoconf.h"]
+    objs = []
+    for src in STOCK_SOURCES:
+        obj = build_dir / (pathlib.Path(src).stem + ".o")
+        subprocess.run([cc, *flags, *incs, "-c", str(firmware_dir / src), "-o", str(obj)],
+                       check=True, capture_output=True, text=True)
+        objs.append(obj)
+    emu = source_dir / "tools" / "emu"
+    common = []
+    for src, extra in ((emu / "startup.S", []), (emu / "firmware_stubs.c", [])):
+        obj = build_dir / (src.stem + ".o")
+        subprocess.run([cc, *flags, *incs, *extra, "-c", str(src), "-o", str(obj)],
+                       check=True, capture_output=True, text=True)
+        common.append(obj)
+    images = {}
+    for name in names:
+        init, test, step = STOCK_CONTROLLERS[name]
+        harness = build_dir / f"harness_{name}.o"
+        subprocess.run([cc, *flags, *incs, f"-I{source_dir / 'csrc'}",
+                        f"-DEMU_CONTROLLER_INIT={init}", f"-DEMU_CONTROLLER_TEST={test}",
+                        f"-DEMU_CONTROLLER_STEP={step}", "-c", str(emu / "harness_controller.c"),
+                        "-o", str(harness)], check=True, capture_output=True, text=True)
+        elf = build_dir / f"stock_{name}.elf"
+        subprocess.run([cc, *STOCK_FLAGS, "-nostartfiles", f"-T{emu / 'link.ld'}",
+                        "-Wl,--gc-sections", str(harness), *map(str, common), *map(str, objs),
+                        "-lm", "-o", str(elf)], check=True, capture_output=True, text=True)
+        images[name] = elf
+    return images
 
 
 def mailbox_bytes(mode: int, n: int, first_tick: int, meas_addr: int, sp_addr: int,
@@ -304,15 +409,16 @@ class RunResult:
 class Unicorn:
     """The image in unicorn; one instance per image, reusable across runs."""
 
-    def __init__(self, image: Image):
+    def __init__(self, image: Image, entry: str = "hgdo_step"):
+        """``entry``: the function whose calls from emu_run_ticks are counted as ticks."""
         import capstone
         self.image = image
         self.md = capstone.Cs(capstone.CS_ARCH_ARM,
                               capstone.CS_MODE_THUMB | capstone.CS_MODE_MCLASS)
         self.md.detail = False
         self.blocks: Dict[Tuple[int, int], BlockInfo] = {}
-        self.step_entry = image.addr("hgdo_step")
-        self.step_return = image.step_return_address()
+        self.step_entry = image.addr(entry)
+        self.step_return = image.step_return_address(entry)
         self.mailbox = image.addr("emu_mailbox")
         self.exit = image.addr("emu_exit") & ~1
         self.double_idx = {image.funcs.index(f) for f in image.double_funcs}
@@ -556,8 +662,9 @@ def _count_calls(pcs, entry: int, ret: int) -> List[int]:
 
 
 def qemu_count(image: Image, params: bytes, meas: bytes, sps: bytes, n: int,
-               first_tick: int = 1, timeout_s: float = 300.0) -> List[int]:
-    """Instructions per hgdo_step call under qemu-system-arm -M netduinoplus2 (n small: the
+               first_tick: int = 1, timeout_s: float = 300.0,
+               entry: str = "hgdo_step") -> List[int]:
+    """Instructions per ``entry`` call under qemu-system-arm -M netduinoplus2 (n small: the
     stream goes to SRAM)."""
     data_base = RAM[0] + 0x8000
     stack_room = 0x4000  # the harness paints the 8 KiB below its frame
@@ -567,7 +674,7 @@ def qemu_count(image: Image, params: bytes, meas: bytes, sps: bytes, n: int,
         raise ValueError("image .bss overlaps the stream area")
     mb = mailbox_bytes(MODE_TICKS, n, first_tick, data_base, data_base + len(meas), 0, params)
     pcs = _qemu_pcs(image, mb, meas + sps, data_base, timeout_s)
-    return _count_calls(pcs, image.addr("hgdo_step"), image.step_return_address())
+    return _count_calls(pcs, image.addr(entry), image.step_return_address(entry))
 
 
 def qemu_known_loop(image: Image, n: int = 10, timeout_s: float = 60.0) -> int:

@@ -27,6 +27,7 @@ import argparse
 import datetime
 import importlib.util
 import json
+import math
 import os
 import pathlib
 import platform
@@ -57,6 +58,9 @@ VARIANT_TEXT = {
     "all_500hz": "all loops at 500 Hz",
 }
 CPU_HZ = 168e6
+# the recorded input streams (bench/make_inputs.py): the Cortex-M4 tables and the CI gate run
+# the manoeuvre (yaw sweep, tilt, saturation), the host timings the lemniscate
+STREAM_FILES = {"manoeuvre": "bench/manoeuvre_inputs.bin", "lemniscate": "bench/flight_inputs.bin"}
 KINDS = ("full", "inner", "skipped")
 KIND_TEXT = {"full": "full tick", "inner": "inner-only", "skipped": "skipped"}
 
@@ -140,6 +144,12 @@ def environment(source: pathlib.Path) -> dict:
         "capstone": _pkg_version("capstone"),
         "qemu": _first_line(["qemu-system-arm", "--version"]),
     }
+
+
+def read_stream(source: pathlib.Path, name: str):
+    """(measurements, setpoints) of a recorded stream (STREAM_FILES)."""
+    inputs = load_module(source / "bench" / "make_inputs.py", "hgdo_bench_inputs")
+    return inputs.read(source / STREAM_FILES[name])
 
 
 def _params(overrides: dict):
@@ -235,6 +245,15 @@ def host_python(meas: np.ndarray, sps: np.ndarray, calls: int) -> dict:
 
 # ---- Cortex-M4 -----------------------------------------------------------------------------
 
+# Per tick, the controller harness writes back the core's event flags (0 for a stock
+# controller), control_t.controlMode and its four float fields (tools/emu/harness_controller.c).
+CONTROLLER_TICK_DTYPE = np.dtype([("event_flags", "<u4"), ("control_mode", "<u4"),
+                                  ("value", "<f4", (4,))])
+FLOWN_IMAGE, FLOWN_ENTRY = "hgdo_emu_flown.elf", "controllerOutOfTree"
+CORE_IMAGE, CORE_ENTRY = "hgdo_emu.elf", "hgdo_step"
+STARTUP_TICKS = 10   # the first 10-tick period (start-up) is left out of every figure
+
+
 def load_module(path: pathlib.Path, name: str):
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
@@ -244,6 +263,7 @@ def load_module(path: pathlib.Path, name: str):
 
 
 def _kind_of(flags: np.ndarray) -> np.ndarray:
+    """Tick kinds from the core's event flags."""
     ran = flags & 3
     kinds = np.full(len(flags), "", dtype=object)
     kinds[ran == 3] = "full"
@@ -252,19 +272,111 @@ def _kind_of(flags: np.ndarray) -> np.ndarray:
     return kinds  # ran == 1: the first position tick (outer loop alone, off the grid)
 
 
+def _kind_of_tick(n: int, first_tick: int = 1) -> np.ndarray:
+    """Tick kinds from stabilizerStep, the firmware's rates: position 100 Hz, attitude 500 Hz
+    (RATE_DO_EXECUTE); for the stock controllers, which report no flags."""
+    step = np.arange(first_tick, first_tick + n)
+    kinds = np.full(n, "skipped", dtype=object)
+    kinds[step % 2 == 0] = "inner"
+    kinds[step % 10 == 0] = "full"
+    return kinds
+
+
+def summarise(run, kinds: np.ndarray) -> dict:
+    """The gated figures of one emulated run: per tick kind the worst (max) and median
+    instruction count and the estimated cycles of the worst tick, the mean per 1 kHz tick over
+    whole 10-tick periods, the stack. The start-up period is excluded."""
+    t = np.array(run.ticks)
+    lo, hi = np.array(run.cycles_lo), np.array(run.cycles_hi)
+    n = len(t)
+    row: dict = {"ticks": n, "stack_bytes": int(run.stack_bytes),
+                 "double_routines_executed": dict(run.double_hits)}
+    steady = np.zeros(n, dtype=bool)
+    steady[STARTUP_TICKS:n - (n - STARTUP_TICKS) % 10] = True
+    for kind in KINDS:
+        sel = (kinds == kind) & steady
+        if not sel.any():
+            continue
+        row[f"{kind}_tick_insns"] = int(t[sel].max())
+        row[f"{kind}_tick_insns_median"] = int(np.median(t[sel]))
+        row[f"{kind}_tick_count"] = int(sel.sum())
+        row[f"{kind}_tick_cycles_lo"] = int(lo[sel].max())
+        row[f"{kind}_tick_cycles_hi"] = int(hi[sel].max())
+    row["mean_insns_per_tick"] = float(t[steady].mean())
+    row["mean_cycles_per_tick_lo"] = float(lo[steady].mean())
+    row["mean_cycles_per_tick_hi"] = float(hi[steady].mean())
+    row["worst_tick_insns"] = int(t.max())
+    return row
+
+
+def _core_params(name: str = "hgdo") -> bytes:
+    from hgdo.core import ffi, params_to_c
+    return bytes(ffi.buffer(params_to_c(_params(VARIANTS[name]))))
+
+
+def run_flown(emulate, image, meas: np.ndarray, sps: np.ndarray, n: int):
+    """controllerOutOfTree over n ticks: (run, kinds from the core's flags, per-tick output)."""
+    emu = emulate.Unicorn(image, FLOWN_ENTRY)
+    r = emu.run(b"", meas[:n].tobytes(), sps[:n].tobytes(), n,
+                out_size=CONTROLLER_TICK_DTYPE.itemsize)
+    outs = np.frombuffer(r.outputs, dtype=CONTROLLER_TICK_DTYPE)
+    if r.init_status != 0 or r.failures or len(r.ticks) != n:
+        raise RuntimeError(f"{FLOWN_ENTRY}: test {r.init_status}, {r.failures} unconverted "
+                           f"records, {len(r.ticks)} of {n} ticks")
+    return emu, r, _kind_of(outs["event_flags"]), outs
+
+
+def run_core(emulate, image, meas: np.ndarray, sps: np.ndarray, n: int, variant: str = "hgdo"):
+    """hgdo_step alone over n ticks: (emu, run, kinds)."""
+    from hgdo.core import OUTPUT_DTYPE
+    emu = emulate.Unicorn(image, CORE_ENTRY)
+    r = emu.run(_core_params(variant), meas[:n].tobytes(), sps[:n].tobytes(), n,
+                out_size=OUTPUT_DTYPE.itemsize)
+    if r.init_status != 0 or r.failures or len(r.ticks) != n:
+        raise RuntimeError(f"{variant}: init {r.init_status}, {r.failures} failed, "
+                           f"{len(r.ticks)} of {n} ticks")
+    outs = np.frombuffer(r.outputs, dtype=OUTPUT_DTYPE)
+    return emu, r, _kind_of(outs["event_flags"])
+
+
+def gate_figures(source: pathlib.Path, build: pathlib.Path, ticks: int,
+                 progress=lambda msg: None) -> dict:
+    """What the CI gate checks (tests/test_cost_budget.py, --write-budget): the as-flown and
+    core rows on the first ``ticks`` of the manoeuvre stream, and the counting check."""
+    emulate = load_module(source / "tools" / "emu" / "emulate.py", "hgdo_emulate")
+    meas, sps = read_stream(source, "manoeuvre")
+    n = min(ticks, len(meas))
+    progress("building the Cortex-M4 images (cmake, arm-none-eabi-gcc)")
+    flown = emulate.Image(emulate.build_image(build, source, target=FLOWN_IMAGE))
+    core = emulate.Image(emulate.build_image(build, source, target=CORE_IMAGE))
+    progress(f"emulating {FLOWN_ENTRY}: {n} ticks")
+    emu, r, kinds, _ = run_flown(emulate, flown, meas, sps, n)
+    known = emulate.verify_known_loop(emu, 10)
+    as_flown = summarise(r, kinds)
+    progress(f"emulating {CORE_ENTRY}: {n} ticks")
+    _, rc, kc = run_core(emulate, core, meas, sps, n)
+    return {"ticks": n, "stream": STREAM_FILES["manoeuvre"], "as_flown": as_flown,
+            "core": summarise(rc, kc), "known_loop": list(known),
+            "double_routines_linked": sorted({f.name for f in flown.double_funcs} |
+                                             {f.name for f in core.double_funcs})}
+
+
 def m4_sizes(build: pathlib.Path) -> dict:
-    lib_path = build / "libhgdo_m4.a"
-    out = subprocess.run(["arm-none-eabi-size", "-t", str(lib_path)], capture_output=True,
-                         text=True, check=True).stdout.splitlines()
     per_object = {}
-    for line in out[1:]:
-        cols = line.split()
-        if len(cols) >= 6:
-            name = cols[5].split(".c.obj")[0] if ".c.obj" in cols[5] else cols[5]
-            per_object[name] = {"text": int(cols[0]), "data": int(cols[1]), "bss": int(cols[2])}
+    for lib in ("libhgdo_m4.a", "libhgdo_adapter_m4.a"):
+        out = subprocess.run(["arm-none-eabi-size", "-t", str(build / lib)], capture_output=True,
+                             text=True, check=True).stdout.splitlines()
+        for line in out[1:]:
+            cols = line.split()
+            if len(cols) >= 6 and cols[5] != "(TOTALS)":
+                name = cols[5].split(".c.obj")[0] if ".c.obj" in cols[5] else cols[5]
+                per_object[name] = {"text": int(cols[0]), "data": int(cols[1]),
+                                    "bss": int(cols[2])}
+    per_object["(TOTALS)"] = {k: sum(v[k] for v in per_object.values())
+                              for k in ("text", "data", "bss")}
     frames = {}
     for su in build.rglob("*.su"):
-        if "hgdo_m4" not in str(su):
+        if "hgdo_m4" not in str(su) and "hgdo_adapter_m4" not in str(su):
             continue
         for line in su.read_text().splitlines():
             where, nbytes, kind = line.rsplit(None, 2)
@@ -272,75 +384,108 @@ def m4_sizes(build: pathlib.Path) -> dict:
     return {"objects": per_object, "frames": frames}
 
 
-def m4(source: pathlib.Path, build: pathlib.Path, variants: Sequence[str], ticks: int,
-       meas: np.ndarray, sps: np.ndarray, qemu_ticks: int) -> dict:
+def _breakdown(emu, params: bytes, meas, sps, kinds) -> dict:
+    """One full tick in detail: the difference of two runs one tick apart (self instructions
+    per function)."""
+    full_ticks = np.nonzero(kinds == "full")[0]
+    if not len(full_ticks):
+        return {}
+    k = int(full_ticks[len(full_ticks) // 2]) + 1
+    a = emu.run(params, meas[:k].tobytes(), sps[:k].tobytes(), k)
+    b = emu.run(params, meas[:k - 1].tobytes(), sps[:k - 1].tobytes(), k - 1)
+    diff = {f: a.per_function.get(f, 0) - b.per_function.get(f, 0) for f in a.per_function}
+    return {"tick": k, "instructions": a.ticks[-1],
+            "functions": {f: d for f, d in sorted(diff.items(), key=lambda kv: -kv[1]) if d}}
+
+
+def stock_rows(source: pathlib.Path, firmware: pathlib.Path, meas: np.ndarray,
+               sps: np.ndarray, n: int, progress=lambda msg: None) -> dict:
+    """The firmware's stock controllers, built from the checkout in a temporary folder (GPL
+    code: nothing built from it is kept) and counted on the same stream."""
+    import tempfile
     emulate = load_module(source / "tools" / "emu" / "emulate.py", "hgdo_emulate")
-    from hgdo.core import OUTPUT_DTYPE, ffi, params_to_c
-    elf = emulate.build_image(build, source)
-    image = emulate.Image(elf)
-    emu = emulate.Unicorn(image)
-    expected, block, naive = emulate.verify_known_loop(emu, 10)
+    rows: dict = {}
+    with tempfile.TemporaryDirectory(prefix="hgdo-bench-fw-") as tmp:
+        progress(f"building the stock controllers of {firmware} (firmware flags)")
+        try:
+            images = emulate.build_stock_images(firmware, pathlib.Path(tmp), source)
+        except subprocess.CalledProcessError as exc:
+            raise SystemExit(f"hgdo-bench: building the firmware's controllers failed: "
+                             f"{' '.join(exc.cmd[-3:])}: {exc.stderr.strip().splitlines()[-1:]}")
+        except FileNotFoundError as exc:
+            raise SystemExit(f"hgdo-bench: --firmware: {exc}")
+        kinds = _kind_of_tick(n)
+        for name, elf in images.items():
+            init, test, step = emulate.STOCK_CONTROLLERS[name]
+            progress(f"emulating {step}: {n} ticks")
+            emu = emulate.Unicorn(emulate.Image(elf), step)
+            r = emu.run(b"", meas[:n].tobytes(), sps[:n].tobytes(), n,
+                        out_size=CONTROLLER_TICK_DTYPE.itemsize)
+            if r.init_status != 0 or len(r.ticks) != n:
+                raise RuntimeError(f"{name}: {test}() {r.init_status}, {len(r.ticks)} of {n}")
+            outs = np.frombuffer(r.outputs, dtype=CONTROLLER_TICK_DTYPE)
+            row = summarise(r, kinds)
+            row["entry"] = f"{init}() once, {step}(...) per tick"
+            row["control_modes"] = sorted({int(m) for m in outs["control_mode"]})
+            rows[name] = row
+    return {"firmware": str(firmware), "firmware_commit": emulate.firmware_commit(firmware),
+            "controllers": rows}
+
+
+def m4(source: pathlib.Path, build: pathlib.Path, variants: Sequence[str], ticks: int,
+       meas: np.ndarray, sps: np.ndarray, qemu_ticks: int, progress=lambda msg: None) -> dict:
+    emulate = load_module(source / "tools" / "emu" / "emulate.py", "hgdo_emulate")
+    progress("building the Cortex-M4 images (cmake, arm-none-eabi-gcc)")
+    core_image = emulate.Image(emulate.build_image(build, source, target=CORE_IMAGE))
+    flown_image = emulate.Image(emulate.build_image(build, source, target=FLOWN_IMAGE))
+    n = min(ticks, len(meas))
+    progress(f"emulating {FLOWN_ENTRY} (adapter + core): {n} ticks")
+    emu_f, rf, kinds_f, outs_f = run_flown(emulate, flown_image, meas, sps, n)
+    expected, block, naive = emulate.verify_known_loop(emu_f, 10)
     result: dict = {"known_loop": {"n": 10, "expected": expected, "block_hook": block,
                                    "per_instruction_hook": naive},
                     "sizes": m4_sizes(build), "variants": {},
-                    "double_routines_linked": sorted(f.name for f in image.double_funcs)}
-    n = min(ticks, len(meas))
-    mb, sb = meas[:n].tobytes(), sps[:n].tobytes()
+                    "double_routines_linked": sorted({f.name for f in flown_image.double_funcs} |
+                                                     {f.name for f in core_image.double_funcs})}
+    flown = summarise(rf, kinds_f)
+    flown["per_function_per_tick"] = {k: v / n for k, v in sorted(
+        rf.per_function.items(), key=lambda kv: -kv[1])}
+    progress(f"{FLOWN_ENTRY}: one full tick in detail")
+    flown["full_tick_breakdown"] = _breakdown(emu_f, b"", meas, sps, kinds_f)
+    result["as_flown"] = flown
     for name in variants:
-        params = bytes(ffi.buffer(params_to_c(_params(VARIANTS[name]))))
-        r = emu.run(params, mb, sb, n, out_size=OUTPUT_DTYPE.itemsize)
-        if r.init_status != 0 or len(r.ticks) != n:
-            raise RuntimeError(f"{name}: init {r.init_status}, {len(r.ticks)} of {n} ticks")
-        outs = np.frombuffer(r.outputs, dtype=OUTPUT_DTYPE)
-        kinds = _kind_of(outs["event_flags"])
-        t = np.array(r.ticks)
-        lo, hi = np.array(r.cycles_lo), np.array(r.cycles_hi)
-        entry: dict = {"ticks": n, "failures": r.failures, "stack_bytes": r.stack_bytes,
-                       "double_hits": r.double_hits, "kinds": {}}
-        for kind in KINDS:
-            sel = kinds == kind
-            if not sel.any():
-                continue
-            entry["kinds"][kind] = {
-                "count": int(sel.sum()), "min": int(t[sel].min()),
-                "median": int(np.median(t[sel])), "max": int(t[sel].max()),
-                "mean": float(t[sel].mean()),
-                "cycles_lo": float(lo[sel].mean()), "cycles_hi": float(hi[sel].mean()),
-                "cycles_hi_max": int(hi[sel].max())}
-        # the 1 kHz average over whole 10-tick periods (the first, start-up, period excluded)
-        steady = slice(10, n - (n - 10) % 10)
-        entry["avg_1khz"] = {"mean": float(t[steady].mean()),
-                             "cycles_lo": float(lo[steady].mean()),
-                             "cycles_hi": float(hi[steady].mean())}
-        entry["worst_tick"] = int(t.max())
+        progress(f"emulating {CORE_ENTRY} ({name}): {n} ticks")
+        emu, r, kinds = run_core(emulate, core_image, meas, sps, n, name)
+        entry = summarise(r, kinds)
         entry["per_function_per_tick"] = {k: v / n for k, v in sorted(
             r.per_function.items(), key=lambda kv: -kv[1])}
         entry["per_class"] = r.per_class
-        # one full tick in detail: the difference of two runs, one tick apart
-        full_ticks = np.nonzero(kinds == "full")[0]
-        k = int(full_ticks[len(full_ticks) // 2]) + 1 if len(full_ticks) else 0
-        if k:
-            a = emu.run(params, meas[:k].tobytes(), sps[:k].tobytes(), k)
-            b = emu.run(params, meas[:k - 1].tobytes(), sps[:k - 1].tobytes(), k - 1)
-            entry["full_tick_breakdown"] = {"tick": k, "instructions": a.ticks[-1], "functions": {
-                f: a.per_function.get(f, 0) - b.per_function.get(f, 0)
-                for f in sorted(a.per_function, key=lambda f: -(a.per_function.get(f, 0) -
-                                                                 b.per_function.get(f, 0)))
-                if a.per_function.get(f, 0) - b.per_function.get(f, 0)}}
+        if name == "hgdo":
+            entry["full_tick_breakdown"] = _breakdown(emu, _core_params(name), meas, sps, kinds)
         result["variants"][name] = entry
+    if "hgdo" in result["variants"]:
+        result["core"] = result["variants"]["hgdo"]
     if qemu_ticks and emulate.qemu_available():
         q = min(qemu_ticks, n)
-        params = bytes(ffi.buffer(params_to_c(_params(VARIANTS[variants[0]]))))
-        qemu_counts = emulate.qemu_count(image, params, meas[:q].tobytes(), sps[:q].tobytes(), q)
-        uni = emu.run(params, meas[:q].tobytes(), sps[:q].tobytes(), q).ticks
-        diffs = sum(1 for a, b in zip(qemu_counts, uni) if a != b)
-        result["qemu_cross_check"] = {
-            "variant": variants[0], "ticks": q, "identical": qemu_counts == uni,
-            "ticks_differing": diffs + abs(len(qemu_counts) - len(uni)),
-            "qemu_total": sum(qemu_counts), "unicorn_total": sum(uni),
-            "known_loop_qemu": emulate.qemu_known_loop(image, 10)}
+        checks = {}
+        for label, image, entry, params in (
+                ("as_flown", flown_image, FLOWN_ENTRY, b""),
+                ("core", core_image, CORE_ENTRY, _core_params(variants[0]))):
+            progress(f"QEMU cross-check of {entry}: {q} ticks")
+            qemu_counts = emulate.qemu_count(image, params, meas[:q].tobytes(),
+                                             sps[:q].tobytes(), q, entry=entry)
+            uni = emulate.Unicorn(image, entry).run(params, meas[:q].tobytes(),
+                                                    sps[:q].tobytes(), q).ticks
+            diffs = sum(1 for a, b in zip(qemu_counts, uni) if a != b)
+            checks[label] = {"entry": entry, "ticks": q, "identical": qemu_counts == uni,
+                             "ticks_differing": diffs + abs(len(qemu_counts) - len(uni)),
+                             "qemu_total": sum(qemu_counts), "unicorn_total": sum(uni)}
+        checks["known_loop_qemu"] = emulate.qemu_known_loop(core_image, 10)
+        result["qemu_cross_check"] = checks
     else:
         result["qemu_cross_check"] = None
+        result["qemu_skipped"] = ("--qemu-ticks 0" if not qemu_ticks
+                                  else "qemu-system-arm not installed")
     return result
 
 
@@ -405,64 +550,170 @@ def format_report(report: dict) -> str:
                        f"({py['batch_ns_per_tick']:.0f} ns/tick)"]]), ""]
     m4r = report.get("m4")
     if m4r:
-        kl = m4r["known_loop"]
-        lines.append("Cortex-M4 (emulated, exact instruction counts; cycles are an ESTIMATE from "
-                     "the TRM's per-instruction timings, no wait states; us at 168 MHz)")
-        lines.append(f"  counting check: emu_known_loop(10) = {kl['expected']} instructions, "
-                     f"block hook {kl['block_hook']}, per-instruction hook "
-                     f"{kl['per_instruction_hook']} (misses failed IT-block instructions)")
-        q = m4r.get("qemu_cross_check")
-        if q:
-            lines.append(f"  QEMU cross-check ({q['variant']}, {q['ticks']} ticks): "
-                         f"{'identical per tick' if q['identical'] else 'DIFFERENT'} "
-                         f"({q['qemu_total']} vs {q['unicorn_total']} instructions); "
-                         f"known loop under QEMU {q['known_loop_qemu']}")
-        else:
-            lines.append("  QEMU cross-check: skipped (qemu-system-arm not installed)")
-        rows = []
-        for name, v in m4r["variants"].items():
-            def cell(k):
-                if k not in v["kinds"]:
-                    return "-"
-                return f"{v['kinds'][k]['median']}"
-            a = v["avg_1khz"]
-            full = v["kinds"]["full"]
-            cyc = (full["cycles_lo"] + full["cycles_hi"]) / 2
-            acyc_lo, acyc_hi = a["cycles_lo"], a["cycles_hi"]
-            rows.append([VARIANT_TEXT[name], cell("full"), cell("inner"), cell("skipped"),
-                         f"{a['mean']:.0f}", v["worst_tick"],
-                         f"{full['cycles_lo']:.0f}-{full['cycles_hi']:.0f}",
-                         f"{cyc / CPU_HZ * 1e6:.1f}",
-                         f"{acyc_lo:.0f}-{acyc_hi:.0f}",
-                         f"{(acyc_lo + acyc_hi) / 2 / CPU_HZ * 1e6:.2f}",
-                         "none" if not v["double_hits"] else ",".join(v["double_hits"]),
-                         v["stack_bytes"]])
-        lines += [_table(["variant (instructions, median)", "full", "inner", "skipped",
-                          "1kHz avg", "worst", "full cyc est", "full us", "avg cyc est",
-                          "avg us", "soft-float", "stack B"], rows), ""]
-        d = m4r["variants"].get("hgdo")
-        if d and "full_tick_breakdown" in d:
-            b = d["full_tick_breakdown"]
-            per = d["per_function_per_tick"]
-            names = list(b["functions"])[:14]
-            rows = [[f, b["functions"][f], f"{per.get(f, 0.0):.1f}"] for f in names]
-            lines += [f"Where the instructions go (default variant): one full tick (tick "
-                      f"{b['tick']}, {b['instructions']} instructions) and the 1 kHz average",
-                      _table(["function (self)", "full tick", "per 1 kHz tick"], rows), ""]
-        s = m4r["sizes"]
-        objs = s["objects"]
-        tot = objs.get("(TOTALS)", {})
-        core = [f"{k} {v['text']}" for k, v in objs.items() if k != "(TOTALS)"]
-        frames = s["frames"]
-        lines += ["Cortex-M4 memory (the firmware's objects, libhgdo_m4.a)",
-                  f"  .text {tot.get('text', '?')} B ({', '.join(core)}), .data "
-                  f"{tot.get('data', '?')} B, .bss {tot.get('bss', '?')} B",
-                  f"  stack: hgdo_step frame {frames.get('hgdo_step', '?')} B (-fstack-usage); "
-                  f"measured worst case of the step with callees (libm included) "
-                  f"{max(v['stack_bytes'] for v in m4r['variants'].values())} B",
-                  f"  double-precision routines linked into the image: "
-                  f"{', '.join(m4r['double_routines_linked']) or 'none'}", ""]
+        lines += format_m4(m4r, report.get("stock"))
     return "\n".join(lines)
+
+
+def _cost_row(label: str, v: dict) -> List[str]:
+    def cell(kind: str) -> str:
+        return str(v[f"{kind}_tick_insns"]) if f"{kind}_tick_insns" in v else "-"
+    return [label, cell("full"), cell("inner"), cell("skipped"),
+            f"{v['mean_insns_per_tick']:.0f}",
+            f"{v['full_tick_cycles_lo']}-{v['full_tick_cycles_hi']}",
+            f"{v['full_tick_cycles_hi'] / CPU_HZ * 1e6:.1f}",
+            f"{v['mean_cycles_per_tick_lo']:.0f}-{v['mean_cycles_per_tick_hi']:.0f}",
+            f"{v['mean_cycles_per_tick_hi'] / CPU_HZ * 1e6:.2f}",
+            "none" if not v["double_routines_executed"] else "executed", str(v["stack_bytes"])]
+
+
+COST_HEADERS = ["controller (instructions)", "full", "inner", "skipped", "mean/tick",
+                "full cyc est", "full us", "mean cyc est", "mean us", "soft-float", "stack B"]
+
+
+def format_m4(m4r: dict, stock: Optional[dict]) -> List[str]:
+    kl = m4r["known_loop"]
+    a = m4r["as_flown"]
+    lines = ["Cortex-M4, emulated (instructions exact; cycles an ESTIMATE from the TRM's "
+             "per-instruction timings, no flash wait states; us at 168 MHz from the high "
+             "estimate). full / inner / skipped: the worst tick of that kind; mean: per 1 kHz "
+             f"tick; stream {m4r['stream']}, {a['ticks']} ticks",
+             f"  counting check: emu_known_loop(10) = {kl['expected']} instructions, "
+             f"block hook {kl['block_hook']}, per-instruction hook "
+             f"{kl['per_instruction_hook']} (misses failed IT-block instructions)"]
+    q = m4r.get("qemu_cross_check")
+    if q:
+        for label in ("as_flown", "core"):
+            c = q[label]
+            lines.append(f"  QEMU cross-check of {c['entry']} ({c['ticks']} ticks): "
+                         f"{'identical per tick' if c['identical'] else 'DIFFERENT'} "
+                         f"({c['qemu_total']} vs {c['unicorn_total']} instructions)")
+        lines.append(f"  known loop under QEMU: {q['known_loop_qemu']}")
+    else:
+        lines.append(f"  QEMU cross-check: skipped ({m4r.get('qemu_skipped', 'not run')})")
+    rows = [_cost_row("hgdo as flown: controllerOutOfTree", a)]
+    if "core" in m4r:
+        rows.append(_cost_row("hgdo_step alone (the core)", m4r["core"]))
+    if stock:
+        for name, v in sorted(stock["controllers"].items(),
+                              key=lambda kv: kv[1]["mean_insns_per_tick"]):
+            rows.append(_cost_row(f"{name} (stock)", v))
+    lines += [_table(COST_HEADERS, rows)]
+    if stock:
+        lines.append(f"  stock controllers: {stock['firmware']} at {stock['firmware_commit']}, "
+                     "built with the firmware's flags, called through the entry points of its "
+                     "controller table; tick kinds by stabilizerStep (position 100 Hz, "
+                     "attitude 500 Hz)")
+    else:
+        lines.append("  (the firmware's stock controllers beside these: hgdo-bench --firmware "
+                     "DIR, a crazyflie-firmware checkout)")
+    lines.append("")
+    rows = []
+    for name, v in m4r["variants"].items():
+        r = _cost_row(VARIANT_TEXT[name], v)
+        rows.append(r)
+    if rows:
+        lines += ["hgdo_step alone, per core variant", _table(
+            ["variant (instructions)"] + COST_HEADERS[1:], rows), ""]
+    for label, v in (("as flown (controllerOutOfTree)", a),
+                     ("hgdo_step alone", m4r.get("core"))):
+        if not v or not v.get("full_tick_breakdown"):
+            continue
+        b = v["full_tick_breakdown"]
+        per = v["per_function_per_tick"]
+        names = list(b["functions"])[:14]
+        rows = [[f, b["functions"][f], f"{per.get(f, 0.0):.1f}"] for f in names]
+        lines += [f"Where the instructions go, {label}: one full tick (tick {b['tick']}, "
+                  f"{b['instructions']} instructions) and the 1 kHz average",
+                  _table(["function (self)", "full tick", "per 1 kHz tick"], rows), ""]
+    s = m4r["sizes"]
+    objs = s["objects"]
+    tot = objs.get("(TOTALS)", {})
+    parts = [f"{k} {v['text']}" for k, v in objs.items() if k != "(TOTALS)"]
+    frames = s["frames"]
+    lines += ["Cortex-M4 memory (the firmware's objects: libhgdo_m4.a, libhgdo_adapter_m4.a)",
+              f"  .text {tot.get('text', '?')} B ({', '.join(parts)}), .data "
+              f"{tot.get('data', '?')} B, .bss {tot.get('bss', '?')} B",
+              f"  stack: frames controllerOutOfTree {frames.get('controllerOutOfTree', '?')} B, "
+              f"hgdo_step {frames.get('hgdo_step', '?')} B (-fstack-usage); measured worst "
+              f"case with callees (libm included): as flown {a['stack_bytes']} B, core "
+              f"{m4r.get('core', {}).get('stack_bytes', '?')} B",
+              f"  double-precision routines linked into the images: "
+              f"{', '.join(m4r['double_routines_linked']) or 'none'}", ""]
+    return lines
+
+
+# ---- the CI gate's budget ------------------------------------------------------------------
+
+BUDGET_MARGIN = 0.03      # budgets = measured x 1.03, rounded up (stack: + 64 B)
+STACK_MARGIN_BYTES = 64
+BUDGET_KEYS = ("full_tick_insns", "skipped_tick_insns", "mean_insns_per_tick",
+               "full_tick_cycles_hi", "mean_cycles_per_tick_hi")
+
+
+def budget_from(figures: dict, commit: str) -> dict:
+    """bench/budget.json from gate_figures(): each gated figure of the as-flown and core rows
+    plus BUDGET_MARGIN, with the measured values beside them."""
+    budget: dict = {
+        "note": "CI gate of tests/test_cost_budget.py: emulated Cortex-M4 (tools/emu, firmware "
+                "flags, newlib-nano) on the first 'ticks' of the stream; as_flown is "
+                "controllerOutOfTree (adapter + core), core is hgdo_step alone (crazyflie "
+                "preset). *_tick_insns: the worst tick of that kind; mean_*: per 1 kHz tick; "
+                "*_cycles_hi: the high cycle estimate. Budget = measured x "
+                f"{1 + BUDGET_MARGIN:g} rounded up, stack + {STACK_MARGIN_BYTES} B. Counts are "
+                "deterministic: a change is a change of the code path or the compiler. "
+                "Re-baseline with `hgdo-bench --write-budget` and say why in the commit.",
+        "stream": figures["stream"], "ticks": figures["ticks"], "margin": BUDGET_MARGIN,
+        "measured_at": commit, "measured": {}}
+    for row in ("as_flown", "core"):
+        v = figures[row]
+        budget[row] = {k: int(math.ceil(v[k] * (1 + BUDGET_MARGIN))) for k in BUDGET_KEYS}
+        budget[row]["stack_bytes"] = v["stack_bytes"] + STACK_MARGIN_BYTES
+        budget["measured"][row] = {k: v[k] for k in BUDGET_KEYS + ("stack_bytes",)}
+    return budget
+
+
+# ---- command line --------------------------------------------------------------------------
+
+class Progress:
+    """One line per step on stderr, with the time since the start."""
+
+    def __init__(self, quiet: bool = False):
+        self.t0 = time.monotonic()
+        self.quiet = quiet
+
+    def __call__(self, msg: str) -> None:
+        if not self.quiet:
+            print(f"hgdo-bench [{time.monotonic() - self.t0:5.1f} s] {msg} ...", file=sys.stderr,
+                  flush=True)
+
+
+def _m4_missing() -> List[str]:
+    missing = [t for t in ("arm-none-eabi-gcc", "cmake") if shutil.which(t) is None]
+    return missing + [m for m in ("unicorn", "capstone", "elftools")
+                      if importlib.util.find_spec(m) is None]
+
+
+M4_HOWTO = ("apt: cmake gcc-arm-none-eabi libnewlib-arm-none-eabi; pip: 'hgdo[bench]' "
+            "(unicorn capstone pyelftools)")
+
+
+def write_budget(source: pathlib.Path, build: pathlib.Path, path: pathlib.Path,
+                 progress) -> int:
+    missing = _m4_missing()
+    if missing:
+        raise SystemExit(f"hgdo-bench: --write-budget needs {' '.join(missing)} ({M4_HOWTO})")
+    ticks = len(read_stream(source, "manoeuvre")[0])
+    figures = gate_figures(source, build, ticks, progress)
+    old = json.loads(path.read_text()) if path.exists() else {}
+    budget = budget_from(figures, _git(source))
+    path.write_text(json.dumps(budget, indent=1) + "\n")
+    for row in ("as_flown", "core"):
+        for k in BUDGET_KEYS + ("stack_bytes",):
+            before = old.get(row, {}).get(k, "-") if isinstance(old.get(row), dict) else "-"
+            print(f"{row}.{k}: measured {budget['measured'][row][k]:.1f}, budget {before} -> "
+                  f"{budget[row][k]}")
+    print(f"(budget written to {path})")
+    return 0
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -472,8 +723,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     help="build folder (default: <source>/build-bench)")
     ap.add_argument("--json", type=pathlib.Path, default=None,
                     help="write the figures here (default: <source>/results/cost.json)")
+    ap.add_argument("--firmware", type=pathlib.Path, default=None, metavar="DIR",
+                    help="a crazyflie-firmware checkout (CRAZYFLIE_BASE): also count its "
+                         "stock controllers (PID, Mellinger, INDI, Brescianini, Lee)")
+    ap.add_argument("--write-budget", action="store_true",
+                    help="measure the gated figures and rewrite bench/budget.json (the CI "
+                         "gate's budgets = measured + 3 %%), then stop")
     ap.add_argument("--samples", type=int, default=100000, help="host samples per case")
-    ap.add_argument("--ticks", type=int, default=9000, help="emulated ticks per variant")
+    ap.add_argument("--ticks", type=int, default=9000, help="emulated ticks per run")
     ap.add_argument("--qemu-ticks", type=int, default=300, help="ticks cross-checked in QEMU")
     ap.add_argument("--variants", default=",".join(VARIANTS),
                     help=f"comma-separated subset of {','.join(VARIANTS)}")
@@ -481,43 +738,68 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     help="2000 emulated ticks, 20000 host samples (a smoke run)")
     ap.add_argument("--no-host", action="store_true")
     ap.add_argument("--no-m4", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     args = ap.parse_args(argv)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     for v in variants:
         if v not in VARIANTS:
             ap.error(f"unknown variant {v!r} (one of {', '.join(VARIANTS)})")
+    if args.ticks < 20 or args.samples < 1 or args.qemu_ticks < 0:
+        ap.error("--ticks must be >= 20, --samples >= 1, --qemu-ticks >= 0")
+    if args.firmware is not None and not (args.firmware / "src" / "modules").is_dir():
+        ap.error(f"--firmware {args.firmware}: not a crazyflie-firmware checkout "
+                 "(no src/modules)")
     if args.quick:
         args.samples, args.ticks = min(args.samples, 20000), min(args.ticks, 2000)
+    progress = Progress(args.quiet)
     source = find_source(args.source)
     build = (args.build or source / "build-bench").resolve()
-    sys.path.insert(0, str(source / "bench"))
-    inputs_mod = load_module(source / "bench" / "make_inputs.py", "hgdo_bench_inputs")
-    meas, sps = inputs_mod.read(source / "bench" / "flight_inputs.bin")
+    if args.write_budget:
+        return write_budget(source, build / "m4", source / "bench" / "budget.json", progress)
+    out = args.json or source / "results" / "cost.json"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "a"):
+            pass
+    except OSError as exc:
+        ap.error(f"--json {out}: cannot write ({exc.strerror})")
+    meas_host, sps_host = read_stream(source, "lemniscate")
+    meas, sps = read_stream(source, "manoeuvre")
     report: dict = {"environment": environment(source),
-                    "inputs": f"bench/flight_inputs.bin, {len(meas)} ticks (9 s lemniscate, "
-                              "realistic plant, 100 Hz estimate, noise)",
+                    "inputs": f"Cortex-M4: {STREAM_FILES['manoeuvre']}, {len(meas)} ticks (yaw "
+                              "sweep +-30 deg, lemniscate, steps into the tilt cone and mixer "
+                              f"saturation); host: {STREAM_FILES['lemniscate']}, "
+                              f"{len(meas_host)} ticks (9 s lemniscate); both: realistic plant, "
+                              "100 Hz estimate, noise",
                     "variants": {k: VARIANTS[k] for k in variants}}
+    if args.no_m4:
+        pass
+    elif _m4_missing():
+        print(f"hgdo-bench: Cortex-M4 part skipped: missing {' '.join(_m4_missing())} "
+              f"({M4_HOWTO})", file=sys.stderr)
+        if args.firmware is not None:
+            raise SystemExit("hgdo-bench: --firmware needs the Cortex-M4 part")
+    else:
+        m4r = m4(source, build / "m4", variants, args.ticks, meas, sps, args.qemu_ticks,
+                 progress)
+        m4r["stream"] = STREAM_FILES["manoeuvre"]
+        report["m4"] = m4r
+        report["as_flown"] = m4r["as_flown"]
+        if "core" in m4r:
+            report["core"] = m4r["core"]
+        if args.firmware is not None:
+            report["stock"] = stock_rows(source, args.firmware.resolve(), meas, sps,
+                                         min(args.ticks, len(meas)), progress)
     if not args.no_host:
-        print("hgdo-bench: host benchmarks ...", file=sys.stderr)
+        progress("building the host benchmarks (cmake, cc)")
         build_host(source, build / "host")
+        progress("timing the core on this PC (C, -O2 and -Os)")
         report["host_c"] = host_c(build / "host", variants, args.samples)
-        report["host_python"] = host_python(meas, sps, 200000 if not args.quick else 50000)
-    if not args.no_m4:
-        missing = [t for t in ("arm-none-eabi-gcc", "cmake") if shutil.which(t) is None]
-        mods = [m for m in ("unicorn", "capstone", "elftools")
-                if importlib.util.find_spec(m) is None]
-        if missing or mods:
-            print(f"hgdo-bench: Cortex-M4 part skipped: missing {' '.join(missing + mods)} "
-                  "(apt: gcc-arm-none-eabi libnewlib-arm-none-eabi; pip: unicorn capstone "
-                  "pyelftools)", file=sys.stderr)
-        else:
-            print("hgdo-bench: Cortex-M4 emulation ...", file=sys.stderr)
-            report["m4"] = m4(source, build / "m4", variants, args.ticks, meas, sps,
-                              args.qemu_ticks)
+        progress("timing the Python bindings")
+        report["host_python"] = host_python(meas_host, sps_host,
+                                            200000 if not args.quick else 50000)
     text = format_report(report)
     print(text)
-    out = args.json or source / "results" / "cost.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=1, default=str))
     print(f"(figures written to {out})")
     return 0

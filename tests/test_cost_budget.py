@@ -1,89 +1,146 @@
 """CI gate on the controller's cost on the Crazyflie's Cortex-M4 (README, "What it costs").
 
-Deterministic figures only, no timing: the firmware's objects (the Cortex-M4 CMake build,
-firmware flags, newlib-nano libm) are linked into the bare-metal image of tools/emu and run in
-unicorn over the first 2 s of the recorded flight (bench/flight_inputs.bin, crazyflie preset).
-The emulated instruction count of every full tick and the 1 kHz average must stay within the
-committed budget (bench/budget.json: the measured figures plus a small margin, see its note),
-and no double-precision routine may execute. The figures are printed (pytest -s shows them).
+Deterministic figures only, no timing. Two bare-metal images of tools/emu run in unicorn over
+the manoeuvre stream (bench/manoeuvre_inputs.bin: yaw sweep +-30 deg, tilt cone, mixer
+saturation): hgdo as flown (controllerOutOfTree: the adapter and the core with the firmware's
+flags, on the ARM layout of the firmware types) and hgdo_step alone. For each, the worst full
+tick, the worst skipped tick, the mean per 1 kHz tick, and the emulator's high cycle estimate of
+the worst full tick and of the mean tick must stay within bench/budget.json (measured + the
+stated margin; re-baseline with `hgdo-bench --write-budget`). The estimate catches a change
+that keeps the instruction count but costs cycles (a division for a multiplication). No
+double-precision routine may execute. The figures are printed (pytest -s shows them).
+
+With a crazyflie-firmware checkout (CRAZYFLIE_BASE, or ../crazyflie-firmware next to this
+checkout), `hgdo-bench --firmware` is run and its stock-controller rows checked; skipped
+otherwise (CI has none). Cost in CI: about 25 s (two image builds, 2 x 9000 emulated ticks).
 
 Needs cmake, arm-none-eabi-gcc + newlib (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi)
 and the Python packages unicorn, capstone, pyelftools; skipped with the reason when missing.
 """
-import importlib.util
 import json
+import math
+import os
 import pathlib
-import shutil
 
-import numpy as np
 import pytest
 
-from hgdo.bench import load_module as _load  # the bench's own module loader
+from hgdo import bench
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BUDGET = json.loads((ROOT / "bench" / "budget.json").read_text())
-MISSING = [t for t in ("cmake", "arm-none-eabi-gcc") if shutil.which(t) is None] + \
-          [m for m in ("unicorn", "capstone", "elftools") if importlib.util.find_spec(m) is None]
+MISSING = bench._m4_missing()
 pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".join(MISSING))
 
-
+# the issue-12 targets of the optimisation that follows (printed, not yet gated)
+TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
 
 
 @pytest.fixture(scope="module")
-def emulation(tmp_path_factory):
-    emulate = _load(ROOT / "tools" / "emu" / "emulate.py", "hgdo_emulate_gate")
-    inputs = _load(ROOT / "bench" / "make_inputs.py", "hgdo_inputs_gate")
-    from hgdo import Params
-    from hgdo.core import OUTPUT_DTYPE, ffi, params_to_c
-    elf = emulate.build_image(tmp_path_factory.mktemp("m4"), ROOT)
-    image = emulate.Image(elf)
-    emu = emulate.Unicorn(image)
-    meas, sps = inputs.read(ROOT / "bench" / "flight_inputs.bin")
-    n = BUDGET["ticks"]
-    params = bytes(ffi.buffer(params_to_c(Params.preset(BUDGET["preset"]))))
-    run = emu.run(params, meas[:n].tobytes(), sps[:n].tobytes(), n,
-                  out_size=OUTPUT_DTYPE.itemsize)
-    flags = np.frombuffer(run.outputs, dtype=OUTPUT_DTYPE)["event_flags"] & 3
-    return emulate, emu, image, run, np.array(run.ticks), flags
+def figures(tmp_path_factory):
+    build = tmp_path_factory.mktemp("m4")
+    return bench.gate_figures(ROOT, build, BUDGET["ticks"])
 
 
-def test_counting_is_exact_on_a_known_loop(emulation):
-    emulate, emu, *_ = emulation
-    expected, block, naive = emulate.verify_known_loop(emu, 10)
+def _report(name: str, row: dict, budget: dict) -> str:
+    return "\n".join(f"  {name}.{k}: {row[k]:.1f} (budget {budget[k]})"
+                     for k in bench.BUDGET_KEYS + ("stack_bytes",))
+
+
+def test_counting_is_exact_on_a_known_loop(figures):
+    expected, block, naive = figures["known_loop"]
     print(f"\nemu_known_loop(10): expected {expected}, block-hook count {block}, "
           f"per-instruction hook {naive} (undercounts failed IT-block instructions)")
     assert block == expected
 
 
-def test_instruction_budget(emulation):
-    _, _, _, run, ticks, flags = emulation
-    assert run.init_status == 0 and run.failures == 0 and len(ticks) == BUDGET["ticks"]
-    full = ticks[flags == 3]
-    inner = ticks[flags == 2]
-    skipped = ticks[flags == 0]
-    steady = ticks[10:len(ticks) - (len(ticks) - 10) % 10]   # whole 10-tick periods
-    avg = float(steady.mean())
-    print(f"\nCortex-M4 instructions per hgdo_step ({BUDGET['ticks']} ticks, "
-          f"{BUDGET['preset']} preset): full tick max {full.max()} (median "
-          f"{int(np.median(full))}), inner-only max {inner.max()}, skipped max "
-          f"{skipped.max()}, 1 kHz average {avg:.1f}; budget: full <= "
-          f"{BUDGET['full_tick_max']}, average <= {BUDGET['avg_1khz']}; stack "
-          f"{run.stack_bytes} B")
-    assert full.max() <= BUDGET["full_tick_max"], "a full tick went over the budget"
-    assert avg <= BUDGET["avg_1khz"], "the 1 kHz average went over the budget"
+def test_the_gate_replays_the_budgeted_stream(figures):
+    assert figures["stream"] == BUDGET["stream"] and figures["ticks"] == BUDGET["ticks"]
+    # every tick kind occurs (a stream or rate change that removed one would blind the gate)
+    for row in ("as_flown", "core"):
+        for kind in bench.KINDS:
+            assert figures[row][f"{kind}_tick_count"] > 0, (row, kind)
 
 
-def test_no_soft_float_executed(emulation):
-    emulate, _, image, run, *_ = emulation
-    assert emulate.is_double_routine("__aeabi_dmul") and emulate.is_double_routine("sin")
-    assert not emulate.is_double_routine("sinf") and not emulate.is_double_routine("__aeabi_fmul")
-    print(f"\ndouble-precision routines linked: "
-          f"{[f.name for f in image.double_funcs] or 'none'}; executed: "
-          f"{run.double_hits or 'none'}")
-    assert run.double_hits == {}
+@pytest.mark.parametrize("row", ["as_flown", "core"])
+def test_instruction_budget(figures, row):
+    v, b = figures[row], BUDGET[row]
+    print(f"\n{row} (emulated Cortex-M4, {figures['ticks']} ticks of {figures['stream']}):\n"
+          + _report(row, v, b))
+    if row == "as_flown":
+        print("  issue-12 targets: " + ", ".join(f"{k} <= {t} (now {v[k]:.0f})"
+                                                 for k, t in TARGETS.items()))
+    assert v["full_tick_insns"] <= b["full_tick_insns"], "the worst full tick went over"
+    assert v["skipped_tick_insns"] <= b["skipped_tick_insns"], "the worst skipped tick went over"
+    assert v["mean_insns_per_tick"] <= b["mean_insns_per_tick"], "the 1 kHz mean went over"
 
 
-def test_stack_fits_the_stabilizer_task(emulation):
-    run = emulation[3]
+@pytest.mark.parametrize("row", ["as_flown", "core"])
+def test_cycle_estimate_budget(figures, row):
+    v, b = figures[row], BUDGET[row]
+    assert v["full_tick_cycles_hi"] <= b["full_tick_cycles_hi"], \
+        "the estimated cycles of the worst full tick went over"
+    assert v["mean_cycles_per_tick_hi"] <= b["mean_cycles_per_tick_hi"], \
+        "the estimated cycles per 1 kHz tick went over"
+
+
+def test_budget_is_the_measurement_plus_the_stated_margin():
+    # budget.json is written by `hgdo-bench --write-budget`; a hand-loosened figure fails here
+    assert BUDGET["margin"] == bench.BUDGET_MARGIN
+    for row in ("as_flown", "core"):
+        m = BUDGET["measured"][row]
+        for k in bench.BUDGET_KEYS:
+            assert BUDGET[row][k] == math.ceil(m[k] * (1 + bench.BUDGET_MARGIN)), (row, k)
+        assert BUDGET[row]["stack_bytes"] == m["stack_bytes"] + bench.STACK_MARGIN_BYTES
+
+
+def test_no_soft_float_executed(figures):
+    print(f"\ndouble-precision routines linked: {figures['double_routines_linked'] or 'none'}; "
+          f"executed: as flown {figures['as_flown']['double_routines_executed'] or 'none'}, "
+          f"core {figures['core']['double_routines_executed'] or 'none'}")
+    assert figures["as_flown"]["double_routines_executed"] == {}
+    assert figures["core"]["double_routines_executed"] == {}
+
+
+def test_stack_fits_the_stabilizer_task(figures):
     # the firmware's stabilizer task has an 1800-byte stack shared with the estimator's calls
-    assert 0 < run.stack_bytes <= BUDGET["stack_bytes_max"]
+    for row in ("as_flown", "core"):
+        assert 0 < figures[row]["stack_bytes"] <= BUDGET[row]["stack_bytes"], row
+
+
+def _firmware_tree():
+    base = os.environ.get("CRAZYFLIE_BASE")
+    for p in ([pathlib.Path(base)] if base else []) + [ROOT.parent / "crazyflie-firmware"]:
+        if (p / "src" / "modules" / "src" / "controller" / "controller_pid.c").exists():
+            return p
+    return None
+
+
+@pytest.mark.skipif(_firmware_tree() is None,
+                    reason="no crazyflie-firmware checkout (CRAZYFLIE_BASE or ../crazyflie-firmware)")
+def test_bench_counts_the_stock_controllers_beside_hgdo(tmp_path, capsys):
+    out = tmp_path / "cost.json"
+    assert bench.main(["--no-host", "--variants", "hgdo", "--qemu-ticks", "0", "--ticks",
+                       "2000", "--quiet", "--build", str(tmp_path / "build"), "--json", str(out),
+                       "--firmware", str(_firmware_tree())]) == 0
+    text = capsys.readouterr().out
+    report = json.loads(out.read_text())
+    stock = report["stock"]["controllers"]
+    assert sorted(stock) == sorted(["PID", "Mellinger", "INDI", "Brescianini", "Lee"])
+    for name, row in stock.items():
+        assert f"{name} (stock)" in text
+        # each ran on every tick and did its loops on the full ticks (more than when skipping)
+        assert row["ticks"] == 2000 and row["full_tick_insns"] > row["skipped_tick_insns"] > 0
+        # it flew the stream: a control mode the power distribution takes, and thrust on
+        # (almost) every tick after start-up; a controller left idle (a wrong setpoint mode,
+        # a failed init) would count few instructions and ask for no thrust
+        assert set(row["control_modes"]) <= {0, 1, 2}
+        assert row["thrust_on_fraction"] > 0.99, name
+    for row in ("as_flown", "core"):
+        for key in ("full_tick_insns", "inner_tick_insns", "skipped_tick_insns",
+                    "mean_insns_per_tick", "stack_bytes", "full_tick_cycles_hi",
+                    "mean_cycles_per_tick_hi"):
+            assert key in report[row], (row, key)
+    # the adapter only adds work: as flown costs more than the core alone on every tick kind
+    for key in ("full_tick_insns", "skipped_tick_insns", "mean_insns_per_tick"):
+        assert report["as_flown"][key] > report["core"][key], key
+    assert report["stock"]["firmware_commit"] != "unknown"

@@ -398,6 +398,18 @@ def _breakdown(emu, params: bytes, meas, sps, kinds) -> dict:
             "functions": {f: d for f, d in sorted(diff.items(), key=lambda kv: -kv[1]) if d}}
 
 
+def _thrust_of(outs: np.ndarray) -> np.ndarray:
+    """The collective thrust each tick's control_t asks for, in its mode's unit: legacy
+    (controlMode 0: the float after three int16, i.e. value[2]), force/torque (1: thrustSi),
+    force (2: the sum of the normalised motor forces)."""
+    mode, v = outs["control_mode"], outs["value"]
+    thrust = np.zeros(len(outs), dtype=np.float32)
+    thrust[mode == 0] = v[mode == 0, 2]   # the other fields of a union member are not set
+    thrust[mode == 1] = v[mode == 1, 0]
+    thrust[mode == 2] = v[mode == 2].sum(axis=1)
+    return thrust
+
+
 def stock_rows(source: pathlib.Path, firmware: pathlib.Path, meas: np.ndarray,
                sps: np.ndarray, n: int, progress=lambda msg: None) -> dict:
     """The firmware's stock controllers, built from the checkout in a temporary folder (GPL
@@ -427,6 +439,7 @@ def stock_rows(source: pathlib.Path, firmware: pathlib.Path, meas: np.ndarray,
             row = summarise(r, kinds)
             row["entry"] = f"{init}() once, {step}(...) per tick"
             row["control_modes"] = sorted({int(m) for m in outs["control_mode"]})
+            row["thrust_on_fraction"] = float(np.mean(_thrust_of(outs)[STARTUP_TICKS:] > 0))
             rows[name] = row
     return {"firmware": str(firmware), "firmware_commit": emulate.firmware_commit(firmware),
             "controllers": rows}

@@ -67,20 +67,35 @@ KIND_TEXT = {"full": "full tick", "inner": "inner-only", "skipped": "skipped"}
 
 # ---- environment ---------------------------------------------------------------------------
 
+PACKAGED_SOURCE = pathlib.Path(__file__).resolve().parent / "_bench_source"
+
+
+def is_checkout(p: pathlib.Path) -> bool:
+    return (p / "csrc" / "hgdo.h").exists() and (p / "bench" / "bench_step.c").exists()
+
+
+def is_packaged(p: pathlib.Path) -> bool:
+    """The sources setup.py ships with an installed package: the Cortex-M4 part only (the host
+    C benchmarks build the whole tree)."""
+    return (p / "PACKAGED").exists()
+
+
 def find_source(explicit: Optional[pathlib.Path]) -> pathlib.Path:
-    """The checkout: --source, else the current folder or a parent, else this package's."""
-    def ok(p: pathlib.Path) -> bool:
-        return (p / "csrc" / "hgdo.h").exists() and (p / "bench" / "bench_step.c").exists()
+    """The checkout: --source, else the current folder or a parent, else this package's
+    checkout (editable install), else the sources shipped with the installed package."""
     if explicit is not None:
-        if not ok(explicit):
-            raise SystemExit(f"hgdo-bench: {explicit} is not an hgdo checkout")
+        if not is_checkout(explicit):
+            raise SystemExit(f"hgdo-bench: --source {explicit} is not an hgdo checkout "
+                             "(no csrc/hgdo.h, bench/bench_step.c)")
         return explicit.resolve()
     for p in [pathlib.Path.cwd(), *pathlib.Path.cwd().parents,
               pathlib.Path(__file__).resolve().parents[2]]:
-        if ok(p):
+        if is_checkout(p):
             return p.resolve()
-    raise SystemExit("hgdo-bench: run it from an hgdo checkout or pass --source DIR "
-                     "(the benchmarks build the C sources and replay bench/flight_inputs.bin)")
+    if (PACKAGED_SOURCE / "csrc" / "hgdo.h").exists():
+        return PACKAGED_SOURCE
+    raise SystemExit("hgdo-bench: no hgdo sources found: run it from a checkout or pass "
+                     "--source DIR (git clone the hgdo repository; pip install '.[bench]')")
 
 
 def _first_line(cmd: Sequence[str]) -> str:
@@ -102,6 +117,8 @@ def _cpu_model() -> str:
 
 
 def _git(source: pathlib.Path) -> str:
+    if is_packaged(source):
+        return f"installed package hgdo {_pkg_version('hgdo')} (sources shipped with it)"
     try:
         rev = subprocess.run(["git", "-C", str(source), "rev-parse", "--short=12", "HEAD"],
                              capture_output=True, text=True, check=True).stdout.strip()
@@ -766,10 +783,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         args.samples, args.ticks = min(args.samples, 20000), min(args.ticks, 2000)
     progress = Progress(args.quiet)
     source = find_source(args.source)
-    build = (args.build or source / "build-bench").resolve()
+    packaged = is_packaged(source)
+    if packaged and args.write_budget:
+        ap.error("--write-budget rewrites bench/budget.json of a checkout: run it there")
+    if packaged and not args.no_host:
+        print("hgdo-bench: host C timings skipped: they build the whole source tree (run "
+              "from a checkout or pass --source DIR); Cortex-M4 and Python parts run from "
+              "the installed package", file=sys.stderr)
+    tmp_build = None
+    if args.build is None and packaged:
+        import tempfile
+        tmp_build = tempfile.TemporaryDirectory(prefix="hgdo-bench-")
+    build = (args.build or (pathlib.Path(tmp_build.name) if tmp_build
+                            else source / "build-bench")).resolve()
     if args.write_budget:
         return write_budget(source, build / "m4", source / "bench" / "budget.json", progress)
-    out = args.json or source / "results" / "cost.json"
+    out = args.json or (pathlib.Path("results") if packaged else source / "results") / "cost.json"
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         with open(out, "a"):
@@ -804,10 +833,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             report["stock"] = stock_rows(source, args.firmware.resolve(), meas, sps,
                                          min(args.ticks, len(meas)), progress)
     if not args.no_host:
-        progress("building the host benchmarks (cmake, cc)")
-        build_host(source, build / "host")
-        progress("timing the core on this PC (C, -O2 and -Os)")
-        report["host_c"] = host_c(build / "host", variants, args.samples)
+        if not packaged:
+            progress("building the host benchmarks (cmake, cc)")
+            build_host(source, build / "host")
+            progress("timing the core on this PC (C, -O2 and -Os)")
+            report["host_c"] = host_c(build / "host", variants, args.samples)
         progress("timing the Python bindings")
         report["host_python"] = host_python(meas_host, sps_host,
                                             200000 if not args.quick else 50000)
@@ -815,6 +845,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(text)
     out.write_text(json.dumps(report, indent=1, default=str))
     print(f"(figures written to {out})")
+    if tmp_build is not None:
+        tmp_build.cleanup()
     return 0
 
 

@@ -62,7 +62,7 @@ if(CMAKE_CROSSCOMPILING)
   # Bare-metal image for the instruction-count benchmark (tools/emu/README.md): the very
   # hgdo_m4 objects above, linked with newlib-nano's libc and libm, run in an emulator.
   enable_language(ASM)
-  add_executable(hgdo_emu.elf tools/emu/startup.S tools/emu/harness.c)
+  add_executable(hgdo_emu.elf tools/emu/startup.S tools/emu/harness.c tools/emu/emu_stack.c)
   target_compile_options(hgdo_emu.elf PRIVATE ${HGDO_M4_FLAGS} ${HGDO_WARNINGS}
     ${HGDO_FP_FLAGS} -fno-strict-aliasing -ffunction-sections -fdata-sections)
   set_target_properties(hgdo_emu.elf PROPERTIES C_STANDARD 11 C_EXTENSIONS ON)
@@ -76,7 +76,7 @@ if(CMAKE_CROSSCOMPILING)
   # stabilizer.c calls it, on the project's firmware-type mirrors compiled for the target (the
   # vehicle's ARM layout, 1-byte enums; harness_controller.c asserts it).
   add_executable(hgdo_emu_flown.elf tools/emu/startup.S tools/emu/harness_controller.c
-    tools/emu/firmware_stubs.c)
+    tools/emu/emu_stack.c tools/emu/firmware_stubs.c)
   target_include_directories(hgdo_emu_flown.elf PRIVATE csrc firmware_patch/src
     firmware_patch/host/include)
   target_compile_options(hgdo_emu_flown.elf PRIVATE ${HGDO_M4_FLAGS} ${HGDO_WARNINGS}

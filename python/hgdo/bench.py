@@ -776,14 +776,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             ap.error(f"unknown variant {v!r} (one of {', '.join(VARIANTS)})")
     if args.ticks < 20 or args.samples < 1 or args.qemu_ticks < 0:
         ap.error("--ticks must be >= 20, --samples >= 1, --qemu-ticks >= 0")
-    if args.firmware is not None and not (args.firmware / "src" / "modules").is_dir():
-        ap.error(f"--firmware {args.firmware}: not a crazyflie-firmware checkout "
-                 "(no src/modules)")
     if args.quick:
         args.samples, args.ticks = min(args.samples, 20000), min(args.ticks, 2000)
     progress = Progress(args.quiet)
     source = find_source(args.source)
     packaged = is_packaged(source)
+    if args.firmware is not None:
+        emulate = load_module(source / "tools" / "emu" / "emulate.py", "hgdo_emulate")
+        missing = [f for f in emulate.STOCK_SOURCES if not (args.firmware / f).exists()]
+        if missing:
+            ap.error(f"--firmware {args.firmware}: not a crazyflie-firmware checkout "
+                     f"(no {missing[0]})")
     if packaged and args.write_budget:
         ap.error("--write-budget rewrites bench/budget.json of a checkout: run it there")
     if packaged and not args.no_host:

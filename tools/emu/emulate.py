@@ -363,9 +363,9 @@ def build_stock_images(firmware_dir: pathlib.Path, build_dir: pathlib.Path,
         objs.append(obj)
     emu = source_dir / "tools" / "emu"
     common = []
-    for src, extra in ((emu / "startup.S", []), (emu / "firmware_stubs.c", [])):
+    for src in (emu / "startup.S", emu / "emu_stack.c", emu / "firmware_stubs.c"):
         obj = build_dir / (src.stem + ".o")
-        subprocess.run([cc, *flags, *incs, *extra, "-c", str(src), "-o", str(obj)],
+        subprocess.run([cc, *flags, *incs, "-c", str(src), "-o", str(obj)],
                        check=True, capture_output=True, text=True)
         common.append(obj)
     images = {}

@@ -14,8 +14,8 @@
 
 #include "hgdo.h"
 
-enum { EMU_MAGIC = 0x48474430u, EMU_PAINT = 0xC5C5C5C5u };
-enum { EMU_MODE_TICKS = 0, EMU_MODE_KNOWN_LOOP = 1 };
+#include "emu_stack.h"
+
 
 typedef struct {
     uint32_t magic;               /* EMU_MAGIC, written by the driver */
@@ -39,45 +39,9 @@ typedef struct {
 extern volatile emu_mailbox_t emu_mailbox;
 _Static_assert(sizeof(emu_mailbox_t) <= 1024, "the mailbox is 1 KiB in link.ld");
 
-extern uint32_t emu_known_loop(uint32_t n);
-extern uint32_t __stack_limit[];
 
 static hgdo_controller_t controller;
 static hgdo_output_t output;
-
-static inline uint32_t current_sp(void)
-{
-    uint32_t sp;
-    __asm__ volatile("mov %0, sp" : "=r"(sp));
-    return sp;
-}
-
-/* The painted region: the 8 KiB below the harness frame (the firmware's stabilizer task has
-   an 1800-byte stack); QEMU runs keep their input stream in SRAM below it. */
-enum { EMU_PAINT_BYTES = 8192 };
-static uint32_t *paint_base;
-
-/* Fills the stack below this frame with EMU_PAINT (keeps a 64-byte guard). */
-__attribute__((noinline)) static void paint_stack(void)
-{
-    uint32_t *limit = (uint32_t *)(current_sp() - 64u);
-    paint_base = limit - EMU_PAINT_BYTES / 4;
-    if (paint_base < __stack_limit) {
-        paint_base = __stack_limit;
-    }
-    for (volatile uint32_t *p = paint_base; (uint32_t *)p < limit; p++) {
-        *p = EMU_PAINT;
-    }
-}
-
-static uint32_t deepest_written(void)
-{
-    const volatile uint32_t *p = paint_base;
-    while (*p == EMU_PAINT) {
-        p++;
-    }
-    return (uint32_t)p;
-}
 
 __attribute__((noinline)) static void emu_run_ticks(volatile emu_mailbox_t *mb)
 {
@@ -85,8 +49,8 @@ __attribute__((noinline)) static void emu_run_ticks(volatile emu_mailbox_t *mb)
     const hgdo_setpoint_t *sp = (const hgdo_setpoint_t *)mb->sp_addr;
     hgdo_output_t *outs = (hgdo_output_t *)mb->out_addr;
     uint32_t failures = 0u;
-    uint32_t sp_at_call = current_sp();
-    paint_stack();
+    uint32_t sp_at_call = emu_current_sp();
+    emu_paint_stack();
     for (uint32_t i = 0; i < mb->n_ticks; i++) {
         if (hgdo_step(&controller, &m[i], &sp[i], mb->first_tick + i, &output) != HGDO_OK) {
             failures++;
@@ -96,7 +60,7 @@ __attribute__((noinline)) static void emu_run_ticks(volatile emu_mailbox_t *mb)
         }
     }
     mb->failures = failures;
-    mb->stack_max_bytes = sp_at_call - deepest_written();
+    mb->stack_max_bytes = sp_at_call - emu_deepest_written();
 }
 
 int main(void)

@@ -25,6 +25,8 @@
 
 #include "hgdo.h"
 
+#include "emu_stack.h"
+
 #if !defined(EMU_CONTROLLER_INIT) || !defined(EMU_CONTROLLER_TEST) || !defined(EMU_CONTROLLER_STEP)
 #error "define EMU_CONTROLLER_INIT, EMU_CONTROLLER_TEST and EMU_CONTROLLER_STEP"
 #endif
@@ -44,8 +46,6 @@ void EMU_CONTROLLER_STEP(control_t *control, const setpoint_t *setpoint,
 _Static_assert(sizeof(stab_mode_t) == 1, "enums must be 1 byte as on the Crazyflie");
 _Static_assert(sizeof(setpoint_t) == 128, "setpoint_t must have the vehicle's layout");
 
-enum { EMU_MAGIC = 0x48474430u, EMU_PAINT = 0xC5C5C5C5u };
-enum { EMU_MODE_TICKS = 0, EMU_MODE_KNOWN_LOOP = 1 };
 
 /* Same head and results as harness.c (emulate.py reads both), with no params in between. */
 typedef struct {
@@ -74,8 +74,6 @@ typedef struct {
 extern volatile emu_mailbox_t emu_mailbox;
 _Static_assert(sizeof(emu_mailbox_t) <= 1024, "the mailbox is 1 KiB in link.ld");
 
-extern uint32_t emu_known_loop(uint32_t n);
-extern uint32_t __stack_limit[];
 
 static control_t control;
 static setpoint_t setpoint;
@@ -83,37 +81,6 @@ static sensorData_t sensors;
 static state_t state;
 
 #define RAD_TO_DEG 57.2957795f
-
-static inline uint32_t current_sp(void)
-{
-    uint32_t sp;
-    __asm__ volatile("mov %0, sp" : "=r"(sp));
-    return sp;
-}
-
-enum { EMU_PAINT_BYTES = 8192 };
-static uint32_t *paint_base;
-
-__attribute__((noinline)) static void paint_stack(void)
-{
-    uint32_t *limit = (uint32_t *)(current_sp() - 64u);
-    paint_base = limit - EMU_PAINT_BYTES / 4;
-    if (paint_base < __stack_limit) {
-        paint_base = __stack_limit;
-    }
-    for (volatile uint32_t *p = paint_base; (uint32_t *)p < limit; p++) {
-        *p = EMU_PAINT;
-    }
-}
-
-static uint32_t deepest_written(void)
-{
-    const volatile uint32_t *p = paint_base;
-    while (*p == EMU_PAINT) {
-        p++;
-    }
-    return (uint32_t)p;
-}
 
 /* The estimator's view of the measurement: angles in degrees (legacy pitch sign), the same
    attitude as a body-to-world quaternion (ZYX Euler), gyro in deg/s, gravity in the body frame
@@ -198,8 +165,8 @@ __attribute__((noinline)) static void emu_run_ticks(volatile emu_mailbox_t *mb)
     const hgdo_setpoint_t *sp = (const hgdo_setpoint_t *)mb->sp_addr;
     emu_tick_out_t *outs = (emu_tick_out_t *)mb->out_addr;
     uint32_t failures = 0u;
-    uint32_t sp_at_call = current_sp();
-    paint_stack();
+    uint32_t sp_at_call = emu_current_sp();
+    emu_paint_stack();
     for (uint32_t i = 0; i < mb->n_ticks; i++) {
         uint32_t tick = mb->first_tick + i;
         firmware_state(&m[i], tick);
@@ -212,7 +179,7 @@ __attribute__((noinline)) static void emu_run_ticks(volatile emu_mailbox_t *mb)
         }
     }
     mb->failures = failures;
-    mb->stack_max_bytes = sp_at_call - deepest_written();
+    mb->stack_max_bytes = sp_at_call - emu_deepest_written();
 }
 
 int main(void)

@@ -3,23 +3,31 @@
 One command runs every figure of the README section "What it costs" and prints one table per part, with the machine,
 the compilers, the flags and the git commit in the header, and writes all of it as JSON:
 
+* Cortex-M4 (emulated, exact; tools/emu): the code that flies, ``controllerOutOfTree`` (the
+  firmware adapter and the core with the firmware's flags, on the vehicle's ARM layout of the
+  firmware types), and ``hgdo_step`` alone, over the recorded manoeuvre stream
+  (bench/manoeuvre_inputs.bin: yaw sweep, tilt cone, mixer saturation): instructions of the
+  worst full / inner-only / skipped tick and per 1 kHz tick, an *estimated* cycle range from
+  the Cortex-M4 TRM timings, microseconds at 168 MHz, where the instructions go, soft-float
+  check, sizes and stack; cross-checked against QEMU (netduinoplus2) when qemu-system-arm is
+  installed. JSON: ``as_flown.*`` and ``core.*`` (full_tick_insns, inner_tick_insns,
+  skipped_tick_insns, mean_insns_per_tick, stack_bytes, *_cycles_lo/hi). The core runs for
+  every variant the core offers (observers, mixers, rates).
+* ``--firmware DIR`` (a crazyflie-firmware checkout, as CRAZYFLIE_BASE): the stock controllers
+  (PID, Mellinger, INDI, Brescianini, Lee) built from it with its own flags in a temporary
+  folder and counted on the same stream through the firmware's entry points, beside hgdo.
 * host (C): ``bench_step`` (core at -O2) and ``bench_step_os`` (core at the firmware's -Os)
-  replay the recorded flight (bench/flight_inputs.bin) and time full / inner-only / skipped
-  ticks and each module alone, min / median / p99 ns over >= 1e5 samples each. Host timings
-  are noisy (shared machine, frequency scaling) and are never gated.
+  replay bench/flight_inputs.bin and time full / inner-only / skipped ticks and each module
+  alone, min / median / p99 ns over >= 1e5 samples each. Host timings are noisy (shared
+  machine, frequency scaling) and are never gated.
 * host (Python): one cffi call of hgdo_step, one ``Controller.step`` and the throughput of
   ``Controller.run_batch``.
-* Cortex-M4 (emulated, exact): the firmware's objects in a bare-metal image under unicorn
-  (tools/emu/emulate.py), instructions per full / inner-only / skipped tick and per 1 kHz tick
-  averaged over the recorded flight, an *estimated* cycle range from the Cortex-M4 TRM timings,
-  microseconds at 168 MHz, where the instructions go, soft-float check, sizes and stack; the
-  count is cross-checked against QEMU (netduinoplus2) when qemu-system-arm is installed.
 
-Each part is run for every variant the core offers (observers, mixers, rates).
-
-The benchmarks need the source tree (C sources, CMake, the recorded stream): run from a
-checkout, or pass ``--source``. Needs cmake and a C compiler; the Cortex-M4 part needs
-arm-none-eabi-gcc + newlib and the Python packages unicorn, capstone, pyelftools.
+``--write-budget`` re-measures the figures the CI gate checks (tests/test_cost_budget.py) and
+rewrites bench/budget.json (measured + 3 %). Sources: a checkout (found from the current
+folder, or ``--source``), else the copy shipped with the installed package (Cortex-M4 and
+Python parts only). Needs cmake and a C compiler; the Cortex-M4 part needs arm-none-eabi-gcc +
+newlib and the ``[bench]`` extra (unicorn, capstone, pyelftools).
 """
 from __future__ import annotations
 

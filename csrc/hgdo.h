@@ -29,7 +29,7 @@ extern "C" {
 /* HGDO_CDEF_BEGIN */
 
 /* Layout version: bump whenever a public struct changes (checked by the bindings). */
-enum { HGDO_LAYOUT_VERSION = 4 };
+enum { HGDO_LAYOUT_VERSION = 5 };
 
 /** Status codes returned by every function (0 = success, negative = error). */
 enum {
@@ -85,7 +85,9 @@ enum {
     HGDO_FLAG_THRUST_DESAT = 128,  /**< mixer moved collective thrust to fit the motors */
     HGDO_FLAG_HOLD = 256,          /**< output is the last valid one (bad input / output) */
     HGDO_FLAG_CUT = 512,           /**< motors are zero because of a fault or the OFF mode */
-    HGDO_FLAG_DHAT_CLAMP = 1024    /**< a disturbance estimate was clamped before the law */
+    HGDO_FLAG_DHAT_CLAMP = 1024,   /**< a disturbance estimate was clamped before the law */
+    HGDO_FLAG_DEAD_ZONE = 2048     /**< a motor was asked for less than motor_thrust_min_n
+                                        (counting 0): it produces 0 */
 };
 
 /**
@@ -101,6 +103,8 @@ typedef struct {
     float arm_length_m;           /**< centre to motor, X mixer: a = arm_length/sqrt(2) [m] */
     float thrust_to_torque_m;     /**< kappa: yaw torque per newton of rotor thrust [m] */
     float motor_thrust_max_n;     /**< maximum thrust of one motor (normalised force 1) [N] */
+    float motor_thrust_min_n;     /**< dead zone: a motor asked for less produces 0 (the
+                                       firmware's THRUST_MIN sends PWM 0); 0 = none [N] */
     float thrust_min_n;           /**< lower clamp of the collective thrust command [N] */
     float thrust_max_n;           /**< upper clamp of the collective thrust command [N] */
     float plus_thrust_coeff;      /**< kT of the "+" mixer [N s^2] */
@@ -344,12 +348,14 @@ void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float c
 /**
  * X mixer with prioritised desaturation (SPEC 5): keeps every motor in [0, fmax]; gives up
  * roll/pitch authority only when it alone cannot fit, then yaw, then moves the collective.
- * Writes normalised motor commands and the applied thrust/torque; returns HGDO_FLAG_*_DESAT.
+ * A motor whose force is below motor_thrust_min_n is set to 0 (it produces nothing). Writes
+ * normalised motor commands and the thrust/torque the produced forces apply; returns
+ * HGDO_FLAG_*_DESAT and HGDO_FLAG_DEAD_ZONE.
  */
 uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torque_nm[3],
                     float motor[4], float *thrust_applied_n, float torque_applied_nm[3]);
 
-/** The paper's "+" mixer (corrected signs), motors clipped to [0, fmax]. */
+/** The paper's "+" mixer (corrected signs), motors clipped to [0, fmax], the same dead zone. */
 uint32_t hgdo_mix_plus(const hgdo_controller_t *c, float thrust_n, const float torque_nm[3],
                        float motor[4], float *thrust_applied_n, float torque_applied_nm[3]);
 

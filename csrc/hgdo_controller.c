@@ -36,6 +36,7 @@ int32_t hgdo_params_preset(hgdo_params_t *p, int32_t preset)
     p->arm_length_m = 0.046f;
     p->thrust_to_torque_m = 0.0069929f;
     p->motor_thrust_max_n = 0.12f;
+    p->motor_thrust_min_n = 0.0f;
     p->thrust_min_n = 0.0f;
     p->thrust_max_n = 0.48f;
     p->plus_thrust_coeff = 2.88e-8f;
@@ -89,6 +90,7 @@ int32_t hgdo_params_preset(hgdo_params_t *p, int32_t preset)
         p->dhat1_limit_mps2 = 0.5f * 9.81f;
         p->dhat2_limit_radps2 = 200.0f;
         p->motor_tau_s = 0.05f;
+        p->motor_thrust_min_n = 0.0128f; /* THRUST_MIN of platform_defaults_cf2.h */
     }
     return HGDO_OK;
 }
@@ -149,6 +151,9 @@ int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t messag
                  "must be finite and > 0");
     HGDO_REQUIRE(hgdo_positive(p->motor_thrust_max_n), "motor_thrust_max_n",
                  "must be finite and > 0");
+    HGDO_REQUIRE(hgdo_nonnegative(p->motor_thrust_min_n) &&
+                     p->motor_thrust_min_n < p->motor_thrust_max_n,
+                 "motor_thrust_min_n", "must be finite, >= 0 and < motor_thrust_max_n");
     HGDO_REQUIRE(hgdo_nonnegative(p->thrust_min_n), "thrust_min_n", "must be finite and >= 0");
     HGDO_REQUIRE(hgdo_positive(p->thrust_max_n) && p->thrust_max_n > p->thrust_min_n,
                  "thrust_max_n", "must be finite and > thrust_min_n");

@@ -11,10 +11,23 @@
  *      scaled down together (the torque direction is kept);
  *   2. yaw: the largest s in [0, 1] with spread(rp + s yaw) <= fmax;
  *   3. collective: T/4 is moved into [-min(rp + yaw), fmax - max(rp + yaw)].
- * The applied thrust and torque are recomputed from the final forces, so the observer sees
- * what the motors were asked for, not what the loops wanted.
+ * Dead zone: a motor asked for less than motor_thrust_min_n produces nothing (the firmware
+ * sends PWM 0 below THRUST_MIN), so its command is 0. The applied thrust and torque are
+ * recomputed from the forces actually produced, so the observer sees what the motors do, not
+ * what the loops wanted.
  */
 #include "hgdo_internal.h"
+
+/* Force of one motor after the clip to [0, fmax] and the dead zone below fmin. */
+HGDO_INLINE float hgdo_motor_force(float f, float fmin, float fmax, uint32_t *flags)
+{
+    f = hgdo_clampf(f, 0.0f, fmax);
+    if (f < fmin) {
+        *flags |= HGDO_FLAG_DEAD_ZONE;
+        f = 0.0f;
+    }
+    return f;
+}
 
 static void hgdo_forces_to_wrench_x(const hgdo_controller_t *c, const float force[4],
                                     float *thrust_n, float torque_nm[3])
@@ -88,10 +101,11 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
 
     float force[4];
     const float inv_fmax = c->derived.inv_motor_thrust_max;
+    const float fmin = c->params.motor_thrust_min_n;
     HGDO_UNROLL
     for (int i = 0; i < 4; i++) {
-        /* the clamp only removes rounding: the steps above already fit the range */
-        force[i] = hgdo_clampf(collective + mix[i], 0.0f, fmax);
+        /* the clip only removes rounding: the steps above already fit the range */
+        force[i] = hgdo_motor_force(collective + mix[i], fmin, fmax, &flags);
         motor[i] = force[i] * inv_fmax;
     }
     hgdo_forces_to_wrench_x(c, force, thrust_applied_n, torque_applied_nm);
@@ -126,7 +140,7 @@ uint32_t hgdo_mix_plus(const hgdo_controller_t *c, float thrust_n, const float t
         if (f < 0.0f || f > fmax) {
             flags |= HGDO_FLAG_THRUST_DESAT;
         }
-        force[i] = hgdo_clampf(f, 0.0f, fmax);
+        force[i] = hgdo_motor_force(f, p->motor_thrust_min_n, fmax, &flags);
         motor[i] = force[i] * d->inv_motor_thrust_max;
     }
     float kq_over_kt = d->plus_kq_over_kt;

@@ -278,6 +278,31 @@ def test_plus_mixer_round_trip_without_saturation_and_clip_flag():
     assert flags == ref.F_THRUST_DESAT and motor == [1.0] * 4
 
 
+def test_mixers_dead_zone_zeroes_motors_below_the_minimum_and_reports_what_is_produced():
+    cfg = _cfg("crazyflie")
+    assert cfg.fmin == pytest.approx(0.0128, rel=1e-7)  # float32 of the firmware's THRUST_MIN
+    # roll torque with A = 0.015 N on 0.025 N per motor: M1, M2 at 0.010 N are below the minimum
+    torque = [4.0 * cfg.arm * 0.015, 0.0, 0.0]
+    motor, t_app, tau_app, flags = ref.mix_x(0.1, torque, cfg.arm, cfg.kappa, cfg.fmax, cfg.fmin)
+    assert motor[0] == 0.0 and motor[1] == 0.0 and flags & ref.F_DEAD_ZONE
+    # float64 rounding only
+    np.testing.assert_allclose(np.array(motor[2:]) * cfg.fmax, [0.04, 0.04], rtol=0, atol=1e-15)
+    assert t_app == pytest.approx(0.08, abs=1e-15)
+    np.testing.assert_allclose(tau_app, [cfg.arm * 0.08, 0.0, 0.0], rtol=0, atol=1e-17)
+    # without a minimum nothing changes from the plain allocation
+    motor, t_app, _, flags = ref.mix_x(0.1, torque, cfg.arm, cfg.kappa, cfg.fmax)
+    assert not flags & ref.F_DEAD_ZONE and t_app == pytest.approx(0.1, abs=1e-15)
+    pcfg = _cfg("paper", mixer="plus_paper")
+    assert pcfg.fmin == 0.0  # the paper reproduction has no dead zone
+    torque = [pcfg.plus_arm * 0.03, 0.0, 0.0]  # F2 = 0.025 - 0.015, F4 = 0.025 + 0.015
+    motor, t_app, tau_app, flags = ref.mix_plus(0.1, torque, pcfg.k_t, pcfg.k_q, pcfg.plus_arm,
+                                                pcfg.fmax, 0.0128)
+    assert motor[1] == 0.0 and flags & ref.F_DEAD_ZONE
+    # kT W^2 with W^2 ~ 1e6: float64 rounding 1e-15 N
+    assert t_app == pytest.approx(0.09, abs=1e-14)
+    assert tau_app[0] == pytest.approx(pcfg.plus_arm * 0.04, abs=1e-15)
+
+
 def test_motor_model_coefficients():
     assert ref.motor_model_coefficients(0.0, 0.002) == (0.0, 0.0)
     lag_end, lag_mean = ref.motor_model_coefficients(0.03, 0.002)
@@ -422,6 +447,9 @@ def test_lockstep_against_c_core_on_synthetic_flight(case):
     flags = np.bitwise_or.reduce(r_out["event_flags"])
     assert flags & ref.F_OUTER and flags & ref.F_INNER and flags & ref.F_HOLD and flags & ref.F_CUT
     assert np.count_nonzero(r_out["status"] == ref.STATUS_ERR_INPUT) == 61
+    if params.motor_thrust_min_n > 0.0:
+        # the crazyflie cases hit the dead zone (saturated torques push motors below 0.0128 N)
+        assert flags & ref.F_DEAD_ZONE
 
 
 @pytest.mark.parametrize("first_tick", [0, 7])

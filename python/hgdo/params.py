@@ -50,6 +50,7 @@ class Params:
     arm_length_m: float = 0.0                 # centre to motor [m]
     thrust_to_torque_m: float = 0.0           # kappa [m]
     motor_thrust_max_n: float = 0.0           # one motor at command 1 [N]
+    motor_thrust_min_n: float = 0.0           # dead zone: less produces 0 (PWM 0) [N]
     thrust_min_n: float = 0.0                 # collective command clamp [N]
     thrust_max_n: float = 0.0                 # collective command clamp [N]
     plus_thrust_coeff: float = 0.0            # kT, "+" mixer [N s^2]

@@ -45,10 +45,11 @@ _MODE_NAMES = {"off": MODE_OFF, "position": MODE_POSITION, "attitude": MODE_ATTI
 FLAG = {
     "outer_ran": 1, "inner_ran": 2, "uz_floor": 4, "tilt_limit": 8, "thrust_limit": 16,
     "rp_desat": 32, "yaw_desat": 64, "thrust_desat": 128, "hold": 256, "cut": 512,
-    "dhat_clamp": 1024,
+    "dhat_clamp": 1024, "dead_zone": 2048,
 }
 F_OUTER, F_INNER, F_UZ_FLOOR, F_TILT, F_THRUST_LIMIT = 1, 2, 4, 8, 16
 F_RP_DESAT, F_YAW_DESAT, F_THRUST_DESAT, F_HOLD, F_CUT, F_DHAT_CLAMP = 32, 64, 128, 256, 512, 1024
+F_DEAD_ZONE = 2048
 
 # Input plausibility limits (contract decision 2a): larger magnitudes are rejected like NaN.
 LIMIT_POSITION_M = 1e4
@@ -391,14 +392,22 @@ def attitude_smc(cfg: "_Config", eta: Sequence[float], x4: Sequence[float],
 
 # ---- mixers, SPEC 5 (eq:motorMixing) ---------------------------------------------------------
 
+def _dead_zone(force: List[float], fmin: float) -> Tuple[List[float], int]:
+    """A motor asked for a force below fmin produces nothing (the firmware sends PWM 0 below
+    THRUST_MIN): its force becomes 0. Returns (forces produced, F_DEAD_ZONE if any motor was
+    below fmin, 0 counting, else 0)."""
+    return [0.0 if f < fmin else f for f in force], (F_DEAD_ZONE if min(force) < fmin else 0)
+
+
 def mix_x(thrust: float, torque: Sequence[float], arm: float, kappa: float,
-          fmax: float) -> Tuple[List[float], float, List[float], int]:
+          fmax: float, fmin: float = 0.0) -> Tuple[List[float], float, List[float], int]:
     """Crazyflie X mixer with prioritised desaturation (roll/pitch, then yaw, then collective).
 
     Motor order M1 front-right, M2 rear-right, M3 rear-left, M4 front-left; arm = a =
     ARM_LENGTH/sqrt(2). F_i = T/4 + rp_i + yaw_i with rp = [-A-B, -A+B, A+B, A-B],
     yaw = [-Y, +Y, -Y, +Y], A = tx/(4a), B = ty/(4a), Y = tz/(4 kappa).
-    Returns (normalised motors F_i/fmax, applied T, applied torque, *_DESAT flags).
+    Forces below fmin are then zeroed (dead zone) and the applied wrench is that of the
+    forces produced. Returns (normalised motors F_i/fmax, applied T, applied torque, flags).
     """
     flags = 0
     a_ = torque[0] / (4.0 * arm)
@@ -424,7 +433,8 @@ def mix_x(thrust: float, torque: Sequence[float], arm: float, kappa: float,
     collective = _clamp(per_motor, -min(mix), fmax - max(mix))
     if collective != per_motor:
         flags |= F_THRUST_DESAT
-    force = [_clamp(collective + m, 0.0, fmax) for m in mix]
+    force, dead = _dead_zone([_clamp(collective + m, 0.0, fmax) for m in mix], fmin)
+    flags |= dead
     f1, f2_, f3, f4 = force
     applied_thrust = f1 + f2_ + f3 + f4
     applied_torque = [arm * (-f1 - f2_ + f3 + f4), arm * (-f1 + f2_ + f3 - f4),
@@ -433,8 +443,9 @@ def mix_x(thrust: float, torque: Sequence[float], arm: float, kappa: float,
 
 
 def mix_plus(thrust: float, torque: Sequence[float], k_t: float, k_q: float, arm: float,
-             fmax: float) -> Tuple[List[float], float, List[float], int]:
-    """The paper's "+" mixer on rotor speeds squared, signs corrected (SPEC 5), clip only.
+             fmax: float, fmin: float = 0.0) -> Tuple[List[float], float, List[float], int]:
+    """The paper's "+" mixer on rotor speeds squared, signs corrected (SPEC 5), clip only,
+    then the dead zone below fmin as in :func:`mix_x`.
 
     Rotor 1 on +x, 2 on -y, 3 on -x, 4 on +y; l = arm (the paper's 92 mm); F_i = kT W_i^2.
     """
@@ -446,7 +457,8 @@ def mix_plus(thrust: float, torque: Sequence[float], k_t: float, k_q: float, arm
             base + tx / (2.0 * arm * k_t) - tz / (4.0 * k_q)]
     force = [k_t * w for w in w_sq]
     flags = F_THRUST_DESAT if any(f < 0.0 or f > fmax for f in force) else 0
-    force = [_clamp(f, 0.0, fmax) for f in force]
+    force, dead = _dead_zone([_clamp(f, 0.0, fmax) for f in force], fmin)
+    flags |= dead
     f1, f2_, f3, f4 = force
     applied_torque = [arm * (f4 - f2_), arm * (f3 - f1), (k_q / k_t) * (f1 - f2_ + f3 - f4)]
     return [f / fmax for f in force], f1 + f2_ + f3 + f4, applied_torque, flags
@@ -491,6 +503,7 @@ class _Config:
         self.arm = num("arm_length_m") / math.sqrt(2.0)
         self.kappa = num("thrust_to_torque_m")
         self.fmax = num("motor_thrust_max_n")
+        self.fmin = num("motor_thrust_min_n")
         self.thrust_min = num("thrust_min_n")
         self.thrust_max = num("thrust_max_n")
         self.k_t = num("plus_thrust_coeff")
@@ -769,10 +782,10 @@ class ReferenceController:
         s2, torque_cmd = attitude_smc(cfg, eta, x4, ref, ref_dot, ref_ddot, dhat_law)
         if cfg.mixer_plus:
             motor, thrust_app, torque_app, mix_flags = mix_plus(
-                self.thrust_cmd, torque_cmd, cfg.k_t, cfg.k_q, cfg.plus_arm, cfg.fmax)
+                self.thrust_cmd, torque_cmd, cfg.k_t, cfg.k_q, cfg.plus_arm, cfg.fmax, cfg.fmin)
         else:
             motor, thrust_app, torque_app, mix_flags = mix_x(
-                self.thrust_cmd, torque_cmd, cfg.arm, cfg.kappa, cfg.fmax)
+                self.thrust_cmd, torque_cmd, cfg.arm, cfg.kappa, cfg.fmax, cfg.fmin)
         flags |= mix_flags
 
         # motor model seen by the observers (SPEC 3): interval mean, then the end state

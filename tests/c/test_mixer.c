@@ -2,6 +2,7 @@
    corrected "+" paper mixer. */
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "check.h"
 #include "hgdo.h"
@@ -70,7 +71,13 @@ static float uniform(uint32_t *state)
 
 static void desaturation_keeps_limits_and_priority(void)
 {
-    hgdo_controller_t c = make_controller();
+    /* desaturation alone: the dead zone (tested below) would zero the lowest motors of the
+       random low-thrust requests and change the applied torque on purpose */
+    hgdo_params_t p;
+    hgdo_controller_t c;
+    hgdo_params_preset(&p, HGDO_PRESET_CRAZYFLIE);
+    p.motor_thrust_min_n = 0.0f;
+    CHECK(hgdo_init(&c, &p) == HGDO_OK);
     const float a = 0.046f * 0.70710678f, kappa = 0.0069929f, fmax = 0.12f;
     uint32_t seed = 12345u;
     int rp_kept = 0, yaw_kept = 0;
@@ -151,6 +158,76 @@ static void plus_mixer_round_trips(void)
     CHECK(motor[3] > motor[1] && motor[0] == motor[2]);
 }
 
+/* The firmware sends PWM 0 to a motor asked for less than THRUST_MIN (0.0128 N): the mixer
+   zeroes that motor and reports the wrench of the forces actually produced. */
+static void dead_zone_motor_produces_nothing(void)
+{
+    hgdo_controller_t c = make_controller();
+    CHECK_NEAR(c.params.motor_thrust_min_n, 0.0128f, 0.0f);
+    float motor[4], thrust, torque[3];
+    const float zero[3] = {0.0f, 0.0f, 0.0f};
+    /* 0.01 N per motor, all below the minimum: nothing is produced */
+    uint32_t flags = hgdo_mix_x(&c, 0.04f, zero, motor, &thrust, torque);
+    for (int i = 0; i < 4; i++) {
+        CHECK(motor[i] == 0.0f);
+    }
+    CHECK(thrust == 0.0f && torque[0] == 0.0f && torque[1] == 0.0f && torque[2] == 0.0f);
+    CHECK(flags & HGDO_FLAG_DEAD_ZONE);
+    /* roll torque with A = 0.015 N: M1, M2 at 0.025 - 0.015 = 0.010 N (dead), M3, M4 at
+       0.040 N; applied thrust 0.08 N, roll torque a (0.08 N), no yaw from the pair M3/M4 */
+    const float a = 0.046f * 0.70710678f;
+    const float roll[3] = {4.0f * a * 0.015f, 0.0f, 0.0f};
+    flags = hgdo_mix_x(&c, 0.1f, roll, motor, &thrust, torque);
+    CHECK(motor[0] == 0.0f && motor[1] == 0.0f);
+    CHECK_NEAR(motor[2], 0.04f / 0.12f, 1e-6f); /* float32 rounding of the allocation */
+    CHECK_NEAR(motor[3], 0.04f / 0.12f, 1e-6f);
+    CHECK_NEAR(thrust, 0.08f, 1e-7f);
+    CHECK_NEAR(torque[0], a * 0.08f, 1e-8f);
+    CHECK_NEAR(torque[1], 0.0f, 1e-9f);
+    CHECK_NEAR(torque[2], 0.0f, 1e-10f);
+    CHECK(flags & HGDO_FLAG_DEAD_ZONE);
+    /* at exactly the minimum the motor runs (below means strictly below) */
+    flags = hgdo_mix_x(&c, 4.0f * 0.0128f, zero, motor, &thrust, torque);
+    CHECK(motor[0] > 0.0f && !(flags & HGDO_FLAG_DEAD_ZONE));
+    CHECK_NEAR(thrust, 4.0f * 0.0128f, 1e-7f);
+}
+
+static void plus_mixer_dead_zone(void)
+{
+    hgdo_params_t p;
+    hgdo_controller_t c;
+    hgdo_params_preset(&p, HGDO_PRESET_PAPER);
+    CHECK(p.motor_thrust_min_n == 0.0f); /* the paper reproduction has no dead zone */
+    p.mixer = HGDO_MIXER_PLUS_PAPER;
+    p.motor_thrust_min_n = 0.0128f;
+    CHECK(hgdo_init(&c, &p) == HGDO_OK);
+    float motor[4], thrust, torque[3];
+    /* roll torque l (F4 - F2) with F2 = 0.025 - 0.015 (dead), F4 = 0.04: tx = l 0.03 */
+    const float roll[3] = {0.092f * 0.03f, 0.0f, 0.0f};
+    uint32_t flags = hgdo_mix_plus(&c, 0.1f, roll, motor, &thrust, torque);
+    CHECK(motor[1] == 0.0f && motor[3] > 0.0f && motor[0] > 0.0f);
+    CHECK(flags & HGDO_FLAG_DEAD_ZONE);
+    /* rotors 1, 3, 4 produce 0.025, 0.025, 0.04 N: 0.09 N (float32 rounding of W^2 ~1e6) */
+    CHECK_NEAR(thrust, 0.09f, 2e-6f);
+    CHECK_NEAR(torque[0], 0.092f * 0.04f, 2e-7f);
+}
+
+static void dead_zone_param_is_validated(void)
+{
+    char msg[96];
+    hgdo_params_t p;
+    hgdo_params_preset(&p, HGDO_PRESET_CRAZYFLIE);
+    p.motor_thrust_min_n = -0.001f;
+    CHECK(hgdo_params_check(&p, msg, sizeof msg) == HGDO_ERR_PARAM);
+    CHECK(strncmp(msg, "motor_thrust_min_n: ", 20) == 0);
+    p.motor_thrust_min_n = p.motor_thrust_max_n;
+    CHECK(hgdo_params_check(&p, msg, sizeof msg) == HGDO_ERR_PARAM);
+    CHECK(strncmp(msg, "motor_thrust_min_n: ", 20) == 0);
+    p.motor_thrust_min_n = NAN;
+    CHECK(hgdo_params_check(&p, msg, sizeof msg) == HGDO_ERR_PARAM);
+    CHECK(strncmp(msg, "motor_thrust_min_n: ", 20) == 0);
+}
+
 int main(void)
 {
     RUN_TEST(hover_splits_thrust_evenly);
@@ -159,5 +236,8 @@ int main(void)
     RUN_TEST(desaturation_keeps_limits_and_priority);
     RUN_TEST(collective_gives_way_before_torque);
     RUN_TEST(plus_mixer_round_trips);
+    RUN_TEST(dead_zone_motor_produces_nothing);
+    RUN_TEST(plus_mixer_dead_zone);
+    RUN_TEST(dead_zone_param_is_validated);
     return check_summary();
 }

@@ -29,7 +29,7 @@ extern "C" {
 /* HGDO_CDEF_BEGIN */
 
 /* Layout version: bump whenever a public struct changes (checked by the bindings). */
-enum { HGDO_LAYOUT_VERSION = 5 };
+enum { HGDO_LAYOUT_VERSION = 6 };
 
 /** Status codes returned by every function (0 = success, negative = error). */
 enum {
@@ -96,47 +96,65 @@ enum {
  * loop (index 1), phi, theta, psi for the attitude loop (index 2).
  */
 typedef struct {
+    /* Each field's plausible range for a Crazyflie-class vehicle (5 g .. 1 kg) is given in
+       braces; hgdo_params_check rejects anything outside it (NaN, Inf and denormals
+       included), then checks the derived coefficients (1/J, 1/mu, wn^2, observer poles, ...)
+       and names the field in its message. */
     /* vehicle model used by the controller */
-    float mass_kg;                /**< m [kg] */
-    float inertia_kgm2[3];        /**< J = diag(Jx, Jy, Jz) [kg m^2] */
-    float gravity_mps2;           /**< g [m/s^2] */
-    float arm_length_m;           /**< centre to motor, X mixer: a = arm_length/sqrt(2) [m] */
-    float thrust_to_torque_m;     /**< kappa: yaw torque per newton of rotor thrust [m] */
-    float motor_thrust_max_n;     /**< maximum thrust of one motor (normalised force 1) [N] */
+    float mass_kg;                /**< m [kg] {0.005 .. 1} */
+    float inertia_kgm2[3];        /**< J = diag(Jx, Jy, Jz) [kg m^2] {1e-7 .. 1e-2 each} */
+    float gravity_mps2;           /**< g [m/s^2] {1 .. 20} */
+    float arm_length_m;           /**< centre to motor, X mixer: a = arm_length/sqrt(2) [m]
+                                       {0.01 .. 0.5} */
+    float thrust_to_torque_m;     /**< kappa: yaw torque per newton of rotor thrust [m]
+                                       {1e-4 .. 0.1} */
+    float motor_thrust_max_n;     /**< maximum thrust of one motor (normalised force 1) [N]
+                                       {0.01 .. 20} */
     float motor_thrust_min_n;     /**< dead zone: a motor asked for less produces 0 (the
-                                       firmware's THRUST_MIN sends PWM 0); 0 = none [N] */
-    float thrust_min_n;           /**< lower clamp of the collective thrust command [N] */
-    float thrust_max_n;           /**< upper clamp of the collective thrust command [N] */
-    float plus_thrust_coeff;      /**< kT of the "+" mixer [N s^2] */
-    float plus_torque_coeff;      /**< kQ of the "+" mixer [N m s^2] */
-    float plus_arm_m;             /**< l of the "+" mixer (the paper's 92 mm) [m] */
+                                       firmware's THRUST_MIN sends PWM 0); 0 = none [N]
+                                       {0 .. 20, < motor_thrust_max_n} */
+    float thrust_min_n;           /**< lower clamp of the collective thrust command [N]
+                                       {0 .. 80} */
+    float thrust_max_n;           /**< upper clamp of the collective thrust command [N]
+                                       {0.01 .. 80, > thrust_min_n, <= 4 motor_thrust_max_n} */
+    float plus_thrust_coeff;      /**< kT of the "+" mixer [N s^2] {1e-11 .. 1e-5} */
+    float plus_torque_coeff;      /**< kQ of the "+" mixer [N m s^2] {1e-13 .. 1e-6} */
+    float plus_arm_m;             /**< l of the "+" mixer (the paper's 92 mm) [m] {0.01 .. 0.5} */
     /* sliding mode control, eq:s and eq:u; all gains positive (SPEC 1) */
-    float lambda1[3];             /**< sliding-surface slope, position [1/s] */
-    float k1[3];                  /**< switching gain, position [m/s^2] */
-    float gain_l1[3];             /**< L1 (diagonal), position [1/s] */
-    float mu1[3];                 /**< boundary layer of sat(s/mu), position [m/s] */
-    float lambda2[3];             /**< sliding-surface slope, attitude [1/s] */
-    float k2[3];                  /**< switching gain, attitude [rad/s^2] */
-    float gain_l2[3];             /**< L2 (diagonal), attitude [1/s] */
-    float mu2[3];                 /**< boundary layer of sat(s/mu), attitude [rad/s] */
+    float lambda1[3];             /**< sliding-surface slope, position [1/s] {1e-3 .. 1e3} */
+    float k1[3];                  /**< switching gain, position [m/s^2] {0 .. 1e3} */
+    float gain_l1[3];             /**< L1 (diagonal), position [1/s] {0 .. 1e3} */
+    float mu1[3];                 /**< boundary layer of sat(s/mu), position [m/s] {1e-3 .. 1e3} */
+    float lambda2[3];             /**< sliding-surface slope, attitude [1/s] {1e-3 .. 1e3} */
+    float k2[3];                  /**< switching gain, attitude [rad/s^2] {0 .. 1e4} */
+    float gain_l2[3];             /**< L2 (diagonal), attitude [1/s] {0 .. 1e3} */
+    float mu2[3];                 /**< boundary layer of sat(s/mu), attitude [rad/s]
+                                       {1e-3 .. 1e3} */
     /* outer-loop output shaping, SPEC 4 */
-    float uz_min_mps2;            /**< floor of u_z (0.3 g): never command inverted flight [m/s^2] */
-    float tilt_max_rad;           /**< tilt cone half angle, (0, pi/2) [rad] */
-    float ref_wn_radps;           /**< natural frequency of the attitude reference filter [rad/s] */
+    float uz_min_mps2;            /**< floor of u_z (0.3 g): never command inverted flight [m/s^2]
+                                       {0.01 .. 50} */
+    float tilt_max_rad;           /**< tilt cone half angle [rad] {0.01 .. 1.4} */
+    float ref_wn_radps;           /**< natural frequency of the attitude reference filter [rad/s]
+                                       {0.1 .. 1e4} */
     /* observer, SPEC 3 */
-    float eps1;                   /**< HGDO time constant, position loop [s] */
-    float eps2;                   /**< HGDO time constant, attitude loop [s] */
-    float dhat1_limit_mps2;       /**< clamp of |dhat1| used by the law; 0 = no clamp [m/s^2] */
-    float dhat2_limit_radps2;     /**< clamp of |dhat2| used by the law; 0 = no clamp [rad/s^2] */
-    float motor_tau_s;            /**< first-order motor model on the applied input; 0 = off [s] */
+    float eps1;                   /**< HGDO time constant, position loop [s] {1e-4 .. 10} */
+    float eps2;                   /**< HGDO time constant, attitude loop [s] {1e-4 .. 10} */
+    float dhat1_limit_mps2;       /**< clamp of |dhat1| used by the law; 0 = no clamp [m/s^2]
+                                       {0 or 1e-3 .. 1e4} */
+    float dhat2_limit_radps2;     /**< clamp of |dhat2| used by the law; 0 = no clamp [rad/s^2]
+                                       {0 or 1e-3 .. 1e5} */
+    float motor_tau_s;            /**< first-order motor model on the applied input; 0 = off [s]
+                                       {0 or 1e-4 .. 1} */
     int32_t observer;             /**< HGDO_OBSERVER_* */
-    int32_t discretisation;       /**< HGDO_DISC_* */
+    int32_t discretisation;       /**< HGDO_DISC_* (Euler needs eps > dt/2) */
     int32_t mixer;                /**< HGDO_MIXER_* */
     /* scheduling on the caller's tick counter */
-    int32_t tick_rate_hz;         /**< rate at which hgdo_step is called (1000 on the firmware) */
-    int32_t outer_rate_hz;        /**< position loop rate; must divide tick_rate_hz (100) */
+    int32_t tick_rate_hz;         /**< rate at which hgdo_step is called (1000 on the firmware)
+                                       {1 .. 100000} */
+    int32_t outer_rate_hz;        /**< position loop rate; must divide inner_rate_hz (100) */
     int32_t inner_rate_hz;        /**< attitude loop + mixer rate; divides tick_rate_hz (500) */
-    int32_t fault_hold_ticks;     /**< ticks the last valid output is held on bad input, then cut */
+    int32_t fault_hold_ticks;     /**< ticks the last valid output is held on bad input, then cut
+                                       {0 .. tick_rate_hz, i.e. at most 1 s} */
 } hgdo_params_t;
 
 /** Measured state, refreshed by the caller before every hgdo_step. */
@@ -205,8 +223,12 @@ typedef struct {
     float x_prev[3];              /**< rate state x at the previous update */
     float aux[3];                 /**< UDE: z = x - eps dhat; ESO: estimate of x */
     float dhat_rate[3];           /**< ESO: estimate of d' */
-    int32_t initialised;          /**< 0 until the first sample (consistent start, dhat = 0) */
+    int32_t initialised;          /**< 0 until the first sample (consistent start, dhat = 0);
+                                       HGDO_OBSERVER_RESYNC: the next sample re-anchors */
 } hgdo_observer_t;
+
+/** hgdo_observer_t.initialised after hgdo_observer_resync. */
+enum { HGDO_OBSERVER_RESYNC = 2 };
 
 /** Critically damped second-order reference filter per axis (SPEC 4), stepped exactly. */
 typedef struct {
@@ -261,7 +283,13 @@ typedef struct {
     float model_torque_nm[3];     /**< motor-model state of the applied torque [N m] */
     float accel_sum_mps2[3];      /**< sum over inner ticks of b(eta) T/m since the outer tick */
     int32_t accel_count;          /**< inner ticks summed into accel_sum_mps2 */
+    int32_t model_initialised;    /**< 0 until the first inner tick: the motor model then
+                                       starts at the applied wrench (no start-up dip) */
     float last_motor[4];          /**< last valid motor command */
+    float held_thrust_n;          /**< last valid wrench, held with the motors on a fault: */
+    float held_torque_nm[3];      /**<   out->thrust_n, torque_nm, */
+    float held_thrust_cmd_n;      /**<   thrust_cmd_n, */
+    float held_torque_cmd_nm[3];  /**<   torque_cmd_nm */
     int32_t fault_ticks;          /**< consecutive ticks with bad input or output */
 } hgdo_controller_t;
 
@@ -281,26 +309,56 @@ int32_t hgdo_init(hgdo_controller_t *c, const hgdo_params_t *p);
 
 /**
  * Replace the parameters of a running controller. Observer estimates, filter states and held
- * commands are kept (so a gain change in flight is bumpless); on error nothing changes.
+ * commands are kept (so a gain change in flight is bumpless); an observer whose kind, time
+ * constant or discretisation changes starts its new internal state from its current estimate
+ * (UDE: z = x - eps dhat; ESO: x estimate = x, d' = 0), so the estimate does not jump. A state
+ * that is not finite (only possible if written from outside) is reset. On error nothing
+ * changes.
  */
 int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p);
 
-/** Reset every integrating state to its start value (as after hgdo_init). */
+/** Reset every integrating state and the held output to their start values (as after
+    hgdo_init). */
 void hgdo_reset(hgdo_controller_t *c);
+
+/** 1 if every mutable float of c's state is finite (and c is not NULL), else 0. */
+int32_t hgdo_state_finite(const hgdo_controller_t *c);
+
+/**
+ * The input check of hgdo_step with a reason: HGDO_OK, or HGDO_ERR_INPUT (HGDO_ERR_NULL for a
+ * NULL m or sp) with message naming the first invalid field, e.g.
+ * "measurement.position_m[0]: |1.00e+30| > 1e4 limit" or "setpoint.mode: unknown mode 7".
+ * Accepts exactly what hgdo_step accepts.
+ */
+int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp, char *message,
+                         uint32_t message_size);
 
 /**
  * One tick of the caller's tick_rate_hz clock. tick is the caller's tick counter (the
  * firmware's stabilizerStep). Per tick, in this order (SPEC 6):
- *  - input check: any non-finite field or an unknown mode -> status HGDO_ERR_INPUT, the
- *    observers and filters are left untouched, the last valid motor command is held for
- *    fault_hold_ticks ticks and then cut to zero;
+ *  - input check: any non-finite field, a magnitude above its HGDO_LIMIT_* or an unknown mode
+ *    -> status HGDO_ERR_INPUT (hgdo_input_check says which field). Fault handling, the same
+ *    for HGDO_ERR_OUTPUT (a non-finite motor command, wrench or observer state, after which
+ *    every integrating state is restarted at once):
+ *      hold: for fault ticks 1 .. fault_hold_ticks the last valid motors AND the last valid
+ *        wrench (thrust_n, torque_nm, thrust_cmd_n, torque_cmd_nm) are output, flag HOLD;
+ *        on bad input the observers and filters are left untouched;
+ *      cut: from fault tick fault_hold_ticks + 1 on, motors and wrench are 0 (flag CUT), and
+ *        every integrating state (observers, reference filter, held commands, motor model,
+ *        applied-acceleration sum) is restarted as by hgdo_reset;
+ *      recovery: the first valid tick after a cut runs as the first tick after hgdo_init
+ *        (motors, wrench and state are those of a fresh controller fed the same inputs from
+ *        that tick on; position mode runs its loop at once); the first valid tick after a
+ *        hold continues from the kept state, each observer re-anchoring at its next sample
+ *        (hgdo_observer_resync). No tick stores a non-finite value in the state;
  *  - mode OFF -> zero motors, hgdo_reset;
  *  - outer tick (tick % ticks_per_outer == 0, POSITION mode): HGDO1 update with the applied
  *    acceleration b(eta) T_app/m averaged over the inner ticks since the last outer tick,
  *    SMC1, u_z floor, tilt cone, angle extraction, thrust;
  *  - inner tick (tick % ticks_per_inner == 0): x4 = H(eta) omega, HGDO2 update with the torque
- *    applied on the last inner tick, reference filter, SMC2, tau = J u2, mixer, remember the
- *    applied thrust/torque.
+ *    applied on the last inner tick, reference filter, SMC2, tau = J u2, mixer (with the
+ *    motor dead zone), remember the applied thrust/torque; the observers' motor model starts
+ *    at the first applied wrench after init/reset/cut (no start-up dip).
  * Skipped ticks leave out unchanged except status and event_flags. Returns out->status.
  */
 int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
@@ -328,6 +386,14 @@ int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, int32_t kind, float eps_s, f
 
 /** Reset to "no sample yet". */
 void hgdo_observer_reset(hgdo_observer_t *o);
+
+/**
+ * After a gap in the samples: the next update only re-anchors the observer at its sample x
+ * (x_prev = x; the UDE's z = x - eps dhat, the ESO's x estimate = x), keeping dhat (and the
+ * ESO's d'), so the change of x across the gap is not read as a disturbance. No effect on an
+ * observer without a sample.
+ */
+void hgdo_observer_resync(hgdo_observer_t *o);
 
 /**
  * Feed sample x (rate state now) and w (known model part, held over the interval that ends

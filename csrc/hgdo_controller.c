@@ -95,41 +95,180 @@ int32_t hgdo_params_preset(hgdo_params_t *p, int32_t preset)
     return HGDO_OK;
 }
 
+/* A message under construction: appends truncate, the text is always NUL-terminated. */
+typedef struct {
+    char *text;
+    uint32_t size;
+    uint32_t length;
+} hgdo_msg_t;
+
+static void hgdo_msg_add(hgdo_msg_t *msg, const char *part)
+{
+    if (msg->text == 0 || msg->size == 0u) {
+        return;
+    }
+    for (const char *ch = part; *ch != '\0' && msg->length + 1u < msg->size; ch++) {
+        msg->text[msg->length++] = *ch;
+    }
+    msg->text[msg->length] = '\0';
+}
+
+/* x as "d.dde+XX" (3 significant digits), "0", "nan", "inf", "-inf", in float32 arithmetic
+   (no printf: it would promote to double on the target); for messages only. */
+static void hgdo_msg_add_float(hgdo_msg_t *msg, float x)
+{
+    if (x != x) {
+        hgdo_msg_add(msg, "nan");
+        return;
+    }
+    if (x < 0.0f) {
+        hgdo_msg_add(msg, "-");
+        x = -x;
+    }
+    if (x > 3.4028235e38f) {
+        hgdo_msg_add(msg, "inf");
+        return;
+    }
+    if (x == 0.0f) {
+        hgdo_msg_add(msg, "0");
+        return;
+    }
+    int32_t exponent = 0;
+    while (x >= 10.0f) {
+        x *= 0.1f;
+        exponent++;
+    }
+    while (x < 1.0f) {
+        x *= 10.0f;
+        exponent--;
+    }
+    int32_t digits = (int32_t)(x * 100.0f + 0.5f); /* 100 .. 1000 */
+    if (digits >= 1000) {
+        digits /= 10;
+        exponent++;
+    }
+    char buf[12];
+    uint32_t e = (uint32_t)(exponent < 0 ? -exponent : exponent);
+    buf[0] = (char)('0' + digits / 100);
+    buf[1] = '.';
+    buf[2] = (char)('0' + (digits / 10) % 10);
+    buf[3] = (char)('0' + digits % 10);
+    buf[4] = 'e';
+    buf[5] = exponent < 0 ? '-' : '+';
+    buf[6] = (char)('0' + e / 10u);
+    buf[7] = (char)('0' + e % 10u);
+    buf[8] = '\0';
+    hgdo_msg_add(msg, buf);
+}
+
 /* Writes "field: reason" into message, truncated and always NUL-terminated. */
 static int32_t hgdo_reject(char *message, uint32_t size, const char *field, const char *reason)
 {
-    if (message != 0 && size > 0u) {
-        uint32_t n = 0u;
-        const char *parts[3] = {field, ": ", reason};
-        for (int k = 0; k < 3; k++) {
-            for (const char *ch = parts[k]; *ch != '\0' && n + 1u < size; ch++) {
-                message[n++] = *ch;
-            }
-        }
-        message[n] = '\0';
-    }
+    hgdo_msg_t msg = {message, size, 0u};
+    hgdo_msg_add(&msg, field);
+    hgdo_msg_add(&msg, ": ");
+    hgdo_msg_add(&msg, reason);
     return HGDO_ERR_PARAM;
 }
 
-static int hgdo_positive(float x)
+/*
+ * Plausible range of every float parameter for a Crazyflie-class vehicle (5 g .. 1 kg); the
+ * header gives the same range beside each field, python/hgdo/params.py (PARAM_RANGES) mirrors
+ * it and tests/test_params_properties.py checks that the two agree. A value outside its range
+ * (NaN, Inf and denormals included: every range starts at 0 or at a normal number) is
+ * rejected; zero_ok admits an exact 0 below lo (0 = "off" for limits and the motor model).
+ * The bounds keep every derived coefficient and every product in the step finite in float32.
+ */
+typedef struct {
+    const char *name;
+    uint32_t offset;   /* of the first element in hgdo_params_t */
+    uint32_t count;    /* 1 or 3 */
+    float lo, hi;      /* lo <= x <= hi */
+    int32_t zero_ok;   /* an exact 0 is also accepted */
+    const char *range; /* the range as text, for the message */
+} hgdo_param_range_t;
+
+#define HGDO_RANGE(field, count, lo, hi, zero_ok, text)                                        \
+    {#field, (uint32_t)offsetof(hgdo_params_t, field), count, lo, hi, zero_ok, text}
+
+static const hgdo_param_range_t hgdo_param_ranges[] = {
+    HGDO_RANGE(mass_kg, 1u, 0.005f, 1.0f, 0, "[0.005, 1] kg"),
+    HGDO_RANGE(inertia_kgm2, 3u, 1.0e-7f, 1.0e-2f, 0, "[1e-7, 1e-2] kg m^2"),
+    HGDO_RANGE(gravity_mps2, 1u, 1.0f, 20.0f, 0, "[1, 20] m/s^2"),
+    HGDO_RANGE(arm_length_m, 1u, 0.01f, 0.5f, 0, "[0.01, 0.5] m"),
+    HGDO_RANGE(thrust_to_torque_m, 1u, 1.0e-4f, 0.1f, 0, "[1e-4, 0.1] m"),
+    HGDO_RANGE(motor_thrust_max_n, 1u, 0.01f, 20.0f, 0, "[0.01, 20] N"),
+    HGDO_RANGE(motor_thrust_min_n, 1u, 0.0f, 20.0f, 0, "[0, 20] N"),
+    HGDO_RANGE(thrust_min_n, 1u, 0.0f, 80.0f, 0, "[0, 80] N"),
+    HGDO_RANGE(thrust_max_n, 1u, 0.01f, 80.0f, 0, "[0.01, 80] N"),
+    HGDO_RANGE(plus_thrust_coeff, 1u, 1.0e-11f, 1.0e-5f, 0, "[1e-11, 1e-5] N s^2"),
+    HGDO_RANGE(plus_torque_coeff, 1u, 1.0e-13f, 1.0e-6f, 0, "[1e-13, 1e-6] N m s^2"),
+    HGDO_RANGE(plus_arm_m, 1u, 0.01f, 0.5f, 0, "[0.01, 0.5] m"),
+    HGDO_RANGE(lambda1, 3u, 1.0e-3f, 1.0e3f, 0, "[1e-3, 1e3] 1/s"),
+    HGDO_RANGE(k1, 3u, 0.0f, 1.0e3f, 0, "[0, 1e3] m/s^2"),
+    HGDO_RANGE(gain_l1, 3u, 0.0f, 1.0e3f, 0, "[0, 1e3] 1/s"),
+    HGDO_RANGE(mu1, 3u, 1.0e-3f, 1.0e3f, 0, "[1e-3, 1e3] m/s"),
+    HGDO_RANGE(lambda2, 3u, 1.0e-3f, 1.0e3f, 0, "[1e-3, 1e3] 1/s"),
+    HGDO_RANGE(k2, 3u, 0.0f, 1.0e4f, 0, "[0, 1e4] rad/s^2"),
+    HGDO_RANGE(gain_l2, 3u, 0.0f, 1.0e3f, 0, "[0, 1e3] 1/s"),
+    HGDO_RANGE(mu2, 3u, 1.0e-3f, 1.0e3f, 0, "[1e-3, 1e3] rad/s"),
+    HGDO_RANGE(uz_min_mps2, 1u, 0.01f, 50.0f, 0, "[0.01, 50] m/s^2"),
+    HGDO_RANGE(tilt_max_rad, 1u, 0.01f, 1.4f, 0, "[0.01, 1.4] rad"),
+    HGDO_RANGE(ref_wn_radps, 1u, 0.1f, 1.0e4f, 0, "[0.1, 1e4] rad/s"),
+    HGDO_RANGE(eps1, 1u, 1.0e-4f, 10.0f, 0, "[1e-4, 10] s"),
+    HGDO_RANGE(eps2, 1u, 1.0e-4f, 10.0f, 0, "[1e-4, 10] s"),
+    HGDO_RANGE(dhat1_limit_mps2, 1u, 1.0e-3f, 1.0e4f, 1, "0 (no clamp) or [1e-3, 1e4] m/s^2"),
+    HGDO_RANGE(dhat2_limit_radps2, 1u, 1.0e-3f, 1.0e5f, 1,
+               "0 (no clamp) or [1e-3, 1e5] rad/s^2"),
+    HGDO_RANGE(motor_tau_s, 1u, 1.0e-4f, 1.0f, 1, "0 (off) or [1e-4, 1] s"),
+};
+
+/* The first element of the float fields of the table outside its range, or -1. */
+static int32_t hgdo_check_ranges(const hgdo_params_t *p, hgdo_msg_t *msg)
 {
-    return x > 0.0f && hgdo_is_finite(x);
+    const unsigned char *base = (const unsigned char *)p;
+    const uint32_t n = (uint32_t)(sizeof hgdo_param_ranges / sizeof hgdo_param_ranges[0]);
+    for (uint32_t k = 0u; k < n; k++) {
+        const hgdo_param_range_t *r = &hgdo_param_ranges[k];
+        const float *v = (const float *)(const void *)(base + r->offset);
+        for (uint32_t i = 0u; i < r->count; i++) {
+            float x = v[i];
+            /* false for NaN; +-Inf fall outside every range, denormals are rejected too */
+            int denormal = x != 0.0f && fabsf(x) < 1.17549435e-38f;
+            int ok = ((x >= r->lo && x <= r->hi) || (r->zero_ok && x == 0.0f)) && !denormal;
+            if (!ok) {
+                hgdo_msg_add(msg, r->name);
+                hgdo_msg_add(msg, ": ");
+                if (r->count > 1u) {
+                    static const char *const element[3] = {"element 0 ", "element 1 ",
+                                                           "element 2 "};
+                    hgdo_msg_add(msg, element[i]);
+                }
+                hgdo_msg_add(msg, "must be ");
+                hgdo_msg_add(msg, r->zero_ok ? "" : "in ");
+                hgdo_msg_add(msg, r->range);
+                hgdo_msg_add(msg, ", got ");
+                hgdo_msg_add_float(msg, x);
+                hgdo_msg_add(msg, denormal ? " (a denormal)" : "");
+                return HGDO_ERR_PARAM;
+            }
+        }
+    }
+    return HGDO_OK;
 }
 
-static int hgdo_nonnegative(float x)
+/* Every one of n floats finite (|x| <= FLT_MAX; false for NaN). */
+static int hgdo_all_finite(const float *v, uint32_t n)
 {
-    return x >= 0.0f && hgdo_is_finite(x);
+    for (uint32_t i = 0u; i < n; i++) {
+        if (!hgdo_is_finite(v[i])) {
+            return 0;
+        }
+    }
+    return 1;
 }
 
-static int hgdo_positive3(const float v[3])
-{
-    return hgdo_positive(v[0]) && hgdo_positive(v[1]) && hgdo_positive(v[2]);
-}
-
-static int hgdo_nonnegative3(const float v[3])
-{
-    return hgdo_nonnegative(v[0]) && hgdo_nonnegative(v[1]) && hgdo_nonnegative(v[2]);
-}
+static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d);
 
 #define HGDO_REQUIRE(cond, field, reason)                                                      \
     do {                                                                                       \
@@ -138,52 +277,56 @@ static int hgdo_nonnegative3(const float v[3])
         }                                                                                      \
     } while (0)
 
+/* The derived coefficients, each named by the parameter it comes from: finite, and the
+   observer poles inside the unit circle. */
+static int32_t hgdo_check_derived(const hgdo_params_t *p, char *message, uint32_t message_size)
+{
+    hgdo_derived_t d;
+    int32_t status = hgdo_derive(p, &d);
+    HGDO_REQUIRE(status == HGDO_OK, "eps1", "observer or reference filter coefficients invalid");
+    const uint32_t obs_floats = (uint32_t)((sizeof d.obs1 - offsetof(hgdo_observer_coef_t, a)) /
+                                           sizeof(float));
+    HGDO_REQUIRE(hgdo_all_finite(&d.obs1.a, obs_floats) && d.obs1.a > -1.0f && d.obs1.a < 1.0f,
+                 "eps1", "derived observer coefficients not finite or the pole unstable");
+    HGDO_REQUIRE(hgdo_all_finite(&d.obs2.a, obs_floats) && d.obs2.a > -1.0f && d.obs2.a < 1.0f,
+                 "eps2", "derived observer coefficients not finite or the pole unstable");
+    HGDO_REQUIRE(hgdo_all_finite(&d.ref.phi11, 6u), "ref_wn_radps",
+                 "derived reference filter coefficients (wn^2, exp(-wn dt)) not finite");
+    HGDO_REQUIRE(hgdo_all_finite(d.inv_inertia, 3u) && hgdo_all_finite(d.f2_coef, 3u),
+                 "inertia_kgm2", "derived 1/J or inertia ratios not finite");
+    HGDO_REQUIRE(hgdo_all_finite(d.inv_mu1, 3u), "mu1", "derived 1/mu1 not finite");
+    HGDO_REQUIRE(hgdo_all_finite(d.inv_mu2, 3u), "mu2", "derived 1/mu2 not finite");
+    HGDO_REQUIRE(hgdo_is_finite(d.tan_tilt_max) && d.tan_tilt_max > 0.0f, "tilt_max_rad",
+                 "derived tan(tilt_max) not finite and > 0");
+    HGDO_REQUIRE(hgdo_is_finite(d.inv_4arm), "arm_length_m", "derived 1/(4a) not finite");
+    HGDO_REQUIRE(hgdo_is_finite(d.inv_4kappa), "thrust_to_torque_m",
+                 "derived 1/(4 kappa) not finite");
+    HGDO_REQUIRE(hgdo_is_finite(d.inv_motor_thrust_max), "motor_thrust_max_n",
+                 "derived 1/motor_thrust_max not finite");
+    HGDO_REQUIRE(hgdo_is_finite(d.plus_collective_gain) && hgdo_is_finite(d.plus_arm_gain) &&
+                     hgdo_is_finite(d.plus_yaw_gain) && hgdo_is_finite(d.plus_kq_over_kt),
+                 "plus_thrust_coeff", "derived '+' mixer gains not finite");
+    HGDO_REQUIRE(d.lag_end >= 0.0f && d.lag_end < 1.0f && d.lag_mean >= 0.0f &&
+                     d.lag_mean <= 1.0f,
+                 "motor_tau_s", "derived motor-model weights outside [0, 1]");
+    return HGDO_OK;
+}
+
 int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t message_size)
 {
     if (p == 0) {
         return hgdo_reject(message, message_size, "params", "NULL pointer");
     }
-    HGDO_REQUIRE(hgdo_positive(p->mass_kg), "mass_kg", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive3(p->inertia_kgm2), "inertia_kgm2", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->gravity_mps2), "gravity_mps2", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->arm_length_m), "arm_length_m", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->thrust_to_torque_m), "thrust_to_torque_m",
-                 "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->motor_thrust_max_n), "motor_thrust_max_n",
-                 "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_nonnegative(p->motor_thrust_min_n) &&
-                     p->motor_thrust_min_n < p->motor_thrust_max_n,
-                 "motor_thrust_min_n", "must be finite, >= 0 and < motor_thrust_max_n");
-    HGDO_REQUIRE(hgdo_nonnegative(p->thrust_min_n), "thrust_min_n", "must be finite and >= 0");
-    HGDO_REQUIRE(hgdo_positive(p->thrust_max_n) && p->thrust_max_n > p->thrust_min_n,
-                 "thrust_max_n", "must be finite and > thrust_min_n");
+    hgdo_msg_t msg = {message, message_size, 0u};
+    if (hgdo_check_ranges(p, &msg) != HGDO_OK) {
+        return HGDO_ERR_PARAM;
+    }
+    HGDO_REQUIRE(p->motor_thrust_min_n < p->motor_thrust_max_n, "motor_thrust_min_n",
+                 "must be finite, >= 0 and < motor_thrust_max_n");
+    HGDO_REQUIRE(p->thrust_max_n > p->thrust_min_n, "thrust_max_n",
+                 "must be finite and > thrust_min_n");
     HGDO_REQUIRE(p->thrust_max_n <= 4.0f * p->motor_thrust_max_n, "thrust_max_n",
                  "must be <= 4 * motor_thrust_max_n");
-    HGDO_REQUIRE(hgdo_positive(p->plus_thrust_coeff), "plus_thrust_coeff",
-                 "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->plus_torque_coeff), "plus_torque_coeff",
-                 "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->plus_arm_m), "plus_arm_m", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive3(p->lambda1), "lambda1", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_nonnegative3(p->k1), "k1", "must be finite and >= 0");
-    HGDO_REQUIRE(hgdo_nonnegative3(p->gain_l1), "gain_l1", "must be finite and >= 0");
-    HGDO_REQUIRE(hgdo_positive3(p->mu1), "mu1", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive3(p->lambda2), "lambda2", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_nonnegative3(p->k2), "k2", "must be finite and >= 0");
-    HGDO_REQUIRE(hgdo_nonnegative3(p->gain_l2), "gain_l2", "must be finite and >= 0");
-    HGDO_REQUIRE(hgdo_positive3(p->mu2), "mu2", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->uz_min_mps2), "uz_min_mps2", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->tilt_max_rad) && p->tilt_max_rad < 1.5f, "tilt_max_rad",
-                 "must be in (0, 1.5) rad");
-    HGDO_REQUIRE(hgdo_positive(p->ref_wn_radps), "ref_wn_radps", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->eps1), "eps1", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_positive(p->eps2), "eps2", "must be finite and > 0");
-    HGDO_REQUIRE(hgdo_nonnegative(p->dhat1_limit_mps2), "dhat1_limit_mps2",
-                 "must be finite and >= 0 (0 = no clamp)");
-    HGDO_REQUIRE(hgdo_nonnegative(p->dhat2_limit_radps2), "dhat2_limit_radps2",
-                 "must be finite and >= 0 (0 = no clamp)");
-    HGDO_REQUIRE(hgdo_nonnegative(p->motor_tau_s), "motor_tau_s",
-                 "must be finite and >= 0 (0 = off)");
     HGDO_REQUIRE(p->observer >= HGDO_OBSERVER_OFF && p->observer <= HGDO_OBSERVER_ESO,
                  "observer", "unknown observer (0 off, 1 hgdo, 2 ude, 3 ude_paper, 4 eso)");
     HGDO_REQUIRE(p->discretisation == HGDO_DISC_EXACT || p->discretisation == HGDO_DISC_EULER,
@@ -198,7 +341,8 @@ int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t messag
                  "inner_rate_hz", "must be > 0 (dt > 0) and divide tick_rate_hz");
     HGDO_REQUIRE(p->inner_rate_hz % p->outer_rate_hz == 0, "outer_rate_hz",
                  "must divide inner_rate_hz (outer ticks fall on inner ticks)");
-    HGDO_REQUIRE(p->fault_hold_ticks >= 0, "fault_hold_ticks", "must be >= 0");
+    HGDO_REQUIRE(p->fault_hold_ticks >= 0 && p->fault_hold_ticks <= p->tick_rate_hz,
+                 "fault_hold_ticks", "must be in 0..tick_rate_hz (a hold of at most 1 s)");
     if (p->discretisation == HGDO_DISC_EULER) {
         /* Forward Euler pole 1 - dt/eps leaves the unit circle at dt/eps >= 2. */
         float dt_outer = 1.0f / (float)p->outer_rate_hz;
@@ -206,13 +350,16 @@ int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t messag
         HGDO_REQUIRE(dt_outer < 2.0f * p->eps1, "eps1", "Euler needs eps1 > dt_outer/2");
         HGDO_REQUIRE(dt_inner < 2.0f * p->eps2, "eps2", "Euler needs eps2 > dt_inner/2");
     }
+    if (hgdo_check_derived(p, message, message_size) != HGDO_OK) {
+        return HGDO_ERR_PARAM;
+    }
     if (message != 0 && message_size > 0u) {
         message[0] = '\0';
     }
     return HGDO_OK;
 }
 
-/* Derived coefficients from validated parameters. */
+/* Derived coefficients from range-checked parameters. */
 static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
 {
     float dt_outer = 1.0f / (float)p->outer_rate_hz;
@@ -262,11 +409,10 @@ static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
     return HGDO_OK;
 }
 
-void hgdo_reset(hgdo_controller_t *c)
+/* Every integrating state to its start value: observers, reference filter, held commands,
+   motor model, the applied-acceleration sum. The held output and the fault count are kept. */
+static void hgdo_restart(hgdo_controller_t *c)
 {
-    if (c == 0) {
-        return;
-    }
     hgdo_observer_reset(&c->obs1);
     hgdo_observer_reset(&c->obs2);
     for (int i = 0; i < 3; i++) {
@@ -282,11 +428,88 @@ void hgdo_reset(hgdo_controller_t *c)
     c->have_outer_cmd = 0;
     c->applied_thrust_n = 0.0f;
     c->model_thrust_n = 0.0f;
+    c->model_initialised = 0;
     c->accel_count = 0;
+}
+
+/* The held output (motors and wrench) to zero. */
+static void hgdo_clear_held(hgdo_controller_t *c)
+{
     for (int i = 0; i < 4; i++) {
         c->last_motor[i] = 0.0f;
     }
+    c->held_thrust_n = 0.0f;
+    c->held_thrust_cmd_n = 0.0f;
+    for (int i = 0; i < 3; i++) {
+        c->held_torque_nm[i] = 0.0f;
+        c->held_torque_cmd_nm[i] = 0.0f;
+    }
+}
+
+void hgdo_reset(hgdo_controller_t *c)
+{
+    if (c == 0) {
+        return;
+    }
+    hgdo_restart(c);
+    hgdo_clear_held(c);
     c->fault_ticks = 0;
+}
+
+/* Sum of every mutable float of the state: finite iff each one is (a NaN or Inf carries
+   through the sum; a finite sum beyond FLT_MAX, i.e. a state near 1e38, counts as broken). */
+static float hgdo_state_sum(const hgdo_controller_t *c)
+{
+    const hgdo_observer_t *o[2] = {&c->obs1, &c->obs2};
+    float sum = c->thrust_cmd_n + c->applied_thrust_n + c->model_thrust_n + c->held_thrust_n +
+                c->held_thrust_cmd_n;
+    for (int k = 0; k < 2; k++) {
+        for (int i = 0; i < 3; i++) {
+            sum += o[k]->dhat[i] + o[k]->x_prev[i] + o[k]->aux[i] + o[k]->dhat_rate[i];
+        }
+    }
+    for (int i = 0; i < 3; i++) {
+        sum += c->ref.value[i] + c->ref.rate[i] + c->eta_cmd_rad[i] + c->applied_torque_nm[i] +
+               c->model_torque_nm[i] + c->accel_sum_mps2[i] + c->held_torque_nm[i] +
+               c->held_torque_cmd_nm[i];
+    }
+    for (int i = 0; i < 4; i++) {
+        sum += c->last_motor[i];
+    }
+    return sum;
+}
+
+int32_t hgdo_state_finite(const hgdo_controller_t *c)
+{
+    return c != 0 && hgdo_is_finite(hgdo_state_sum(c));
+}
+
+/*
+ * An observer that changes kind or time constant in flight starts its new state from the
+ * current estimate at the last sample, so the estimate is continuous (no kick): the HGDO's
+ * state is (dhat, x_prev) itself; the UDE's z = x - eps dhat; the ESO's x estimate = x,
+ * d' = 0 (kept when it stays an ESO).
+ */
+static void hgdo_observer_carry_over(hgdo_observer_t *o, const hgdo_observer_coef_t *old_k,
+                                     const hgdo_observer_coef_t *new_k)
+{
+    if (!o->initialised) {
+        return;
+    }
+    int32_t kind = new_k->kind;
+    int same_eso = kind == HGDO_OBSERVER_ESO && old_k->kind == HGDO_OBSERVER_ESO;
+    for (int i = 0; i < 3; i++) {
+        if (kind == HGDO_OBSERVER_UDE || kind == HGDO_OBSERVER_UDE_PAPER) {
+            o->aux[i] = o->x_prev[i] - new_k->eps * o->dhat[i];
+            o->dhat_rate[i] = 0.0f;
+        } else if (kind == HGDO_OBSERVER_ESO) {
+            o->aux[i] = o->x_prev[i];
+            o->dhat_rate[i] = same_eso ? o->dhat_rate[i] : 0.0f;
+        } else {
+            o->aux[i] = 0.0f;
+            o->dhat_rate[i] = 0.0f;
+        }
+    }
 }
 
 int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p)
@@ -303,18 +526,35 @@ int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p)
     if (status != HGDO_OK) {
         return status;
     }
+    hgdo_observer_carry_over(&c->obs1, &c->derived.obs1, &derived.obs1);
+    hgdo_observer_carry_over(&c->obs2, &c->derived.obs2, &derived.obs2);
     c->params = *p;
     c->derived = derived;
+    if (!hgdo_state_finite(c)) {
+        /* cannot happen with the step's own checks; a state written from outside is cleaned */
+        hgdo_reset(c);
+    }
     return HGDO_OK;
 }
 
 int32_t hgdo_init(hgdo_controller_t *c, const hgdo_params_t *p)
 {
-    int32_t status = hgdo_set_params(c, p);
-    if (status == HGDO_OK) {
-        hgdo_reset(c);
+    if (c == 0 || p == 0) {
+        return HGDO_ERR_NULL;
     }
-    return status;
+    int32_t status = hgdo_params_check(p, 0, 0u);
+    if (status != HGDO_OK) {
+        return status;
+    }
+    hgdo_derived_t derived;
+    status = hgdo_derive(p, &derived);
+    if (status != HGDO_OK) {
+        return status;
+    }
+    c->params = *p;
+    c->derived = derived;
+    hgdo_reset(c);
+    return HGDO_OK;
 }
 
 /* hgdo_vec_within on magnitude bits (hgdo_magnitude_bits): exact, and no FPU compare. */
@@ -345,6 +585,108 @@ static int hgdo_inputs_valid(const hgdo_measurement_t *m, const hgdo_setpoint_t 
            hgdo_vec_within_bits(sp->acceleration_mps2, accel) &&
            hgdo_magnitude_bits(sp->yaw_rad) <= angle &&
            hgdo_vec_within_bits(sp->eta_rad, angle) && hgdo_magnitude_bits(sp->thrust_n) <= thrust;
+}
+
+/* One field of the input check: name, offset in its struct, element count, limit. */
+typedef struct {
+    const char *name;
+    uint32_t offset;
+    uint32_t count;
+    float limit;
+    const char *limit_text;
+} hgdo_input_field_t;
+
+#define HGDO_INPUT_FIELD(type, prefix, field, count, limit, text)                               \
+    {prefix #field, (uint32_t)offsetof(type, field), count, limit, text}
+
+static const hgdo_input_field_t hgdo_measurement_fields[] = {
+    HGDO_INPUT_FIELD(hgdo_measurement_t, "measurement.", position_m, 3u, HGDO_LIMIT_POSITION_M,
+                     "1e4"),
+    HGDO_INPUT_FIELD(hgdo_measurement_t, "measurement.", velocity_mps, 3u,
+                     HGDO_LIMIT_VELOCITY_MPS, "1e3"),
+    HGDO_INPUT_FIELD(hgdo_measurement_t, "measurement.", eta_rad, 3u, HGDO_LIMIT_ANGLE_RAD,
+                     "100"),
+    HGDO_INPUT_FIELD(hgdo_measurement_t, "measurement.", gyro_radps, 3u, HGDO_LIMIT_RATE_RADPS,
+                     "1e3"),
+};
+
+static const hgdo_input_field_t hgdo_setpoint_fields[] = {
+    HGDO_INPUT_FIELD(hgdo_setpoint_t, "setpoint.", position_m, 3u, HGDO_LIMIT_POSITION_M, "1e4"),
+    HGDO_INPUT_FIELD(hgdo_setpoint_t, "setpoint.", velocity_mps, 3u, HGDO_LIMIT_VELOCITY_MPS,
+                     "1e3"),
+    HGDO_INPUT_FIELD(hgdo_setpoint_t, "setpoint.", acceleration_mps2, 3u, HGDO_LIMIT_ACCEL_MPS2,
+                     "1e4"),
+    HGDO_INPUT_FIELD(hgdo_setpoint_t, "setpoint.", yaw_rad, 1u, HGDO_LIMIT_ANGLE_RAD, "100"),
+    HGDO_INPUT_FIELD(hgdo_setpoint_t, "setpoint.", eta_rad, 3u, HGDO_LIMIT_ANGLE_RAD, "100"),
+    HGDO_INPUT_FIELD(hgdo_setpoint_t, "setpoint.", thrust_n, 1u, HGDO_LIMIT_THRUST_N, "1e3"),
+};
+
+/* The first field of a table outside its limit: message "name[i]: |x| > limit limit". */
+static int32_t hgdo_check_fields(const void *record, const hgdo_input_field_t *fields,
+                                 uint32_t n, hgdo_msg_t *msg)
+{
+    const unsigned char *base = (const unsigned char *)record;
+    for (uint32_t k = 0u; k < n; k++) {
+        const float *v = (const float *)(const void *)(base + fields[k].offset);
+        for (uint32_t i = 0u; i < fields[k].count; i++) {
+            if (!hgdo_within(v[i], fields[k].limit)) {
+                static const char *const index[3] = {"[0]", "[1]", "[2]"};
+                hgdo_msg_add(msg, fields[k].name);
+                hgdo_msg_add(msg, fields[k].count > 1u ? index[i] : "");
+                if (v[i] != v[i]) {
+                    hgdo_msg_add(msg, ": nan (not a number)");
+                } else {
+                    hgdo_msg_add(msg, ": |");
+                    hgdo_msg_add_float(msg, fabsf(v[i]));
+                    hgdo_msg_add(msg, "| > ");
+                    hgdo_msg_add(msg, fields[k].limit_text);
+                    hgdo_msg_add(msg, " limit");
+                }
+                return HGDO_ERR_INPUT;
+            }
+        }
+    }
+    return HGDO_OK;
+}
+
+int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp, char *message,
+                         uint32_t message_size)
+{
+    hgdo_msg_t msg = {message, message_size, 0u};
+    hgdo_msg_add(&msg, "");
+    if (m == 0 || sp == 0) {
+        hgdo_msg_add(&msg, m == 0 ? "measurement: NULL pointer" : "setpoint: NULL pointer");
+        return HGDO_ERR_NULL;
+    }
+    const uint32_t n_meas =
+        (uint32_t)(sizeof hgdo_measurement_fields / sizeof hgdo_measurement_fields[0]);
+    const uint32_t n_sp = (uint32_t)(sizeof hgdo_setpoint_fields / sizeof hgdo_setpoint_fields[0]);
+    if (hgdo_check_fields(m, hgdo_measurement_fields, n_meas, &msg) != HGDO_OK) {
+        return HGDO_ERR_INPUT;
+    }
+    if (sp->mode != HGDO_MODE_OFF && sp->mode != HGDO_MODE_POSITION &&
+        sp->mode != HGDO_MODE_ATTITUDE) {
+        char code[12];
+        uint32_t v = (uint32_t)(sp->mode < 0 ? -(int64_t)sp->mode : sp->mode), n = 0u;
+        char digits[12];
+        do {
+            digits[n++] = (char)('0' + v % 10u);
+            v /= 10u;
+        } while (v > 0u);
+        uint32_t len = 0u;
+        if (sp->mode < 0) {
+            code[len++] = '-';
+        }
+        while (n > 0u) {
+            code[len++] = digits[--n];
+        }
+        code[len] = '\0';
+        hgdo_msg_add(&msg, "setpoint.mode: unknown mode ");
+        hgdo_msg_add(&msg, code);
+        hgdo_msg_add(&msg, " (0 off, 1 position, 2 attitude)");
+        return HGDO_ERR_INPUT;
+    }
+    return hgdo_check_fields(sp, hgdo_setpoint_fields, n_sp, &msg);
 }
 
 /* Estimate handed to the control law: zero without an observer, optionally clamped. */
@@ -455,6 +797,16 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
 
     /* What the observers see of this interval: the applied wrench, optionally through the
        first-order motor model (its mean over the interval), SPEC 3. */
+    if (!c->model_initialised) {
+        /* consistent start: the motors are taken to produce the first applied wrench (a
+           vehicle handed over in flight does not see a phantom drop to 0 N) */
+        c->model_thrust_n = thrust_app;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            c->model_torque_nm[i] = torque_app[i];
+        }
+        c->model_initialised = 1;
+    }
     float mean = d->lag_mean, end = d->lag_end;
     c->applied_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * mean;
     c->model_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * end;
@@ -499,21 +851,49 @@ static int hgdo_motors_valid(const float motor[4])
     return 1;
 }
 
-/* Bad input or output: hold the last valid command for fault_hold_ticks, then cut. */
+/* The wrench fields of out from the held wrench (what the held motors apply). */
+HGDO_INLINE void hgdo_write_held_wrench(const hgdo_controller_t *c, hgdo_output_t *out)
+{
+    out->thrust_n = c->held_thrust_n;
+    out->thrust_cmd_n = c->held_thrust_cmd_n;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->torque_nm[i] = c->held_torque_nm[i];
+        out->torque_cmd_nm[i] = c->held_torque_cmd_nm[i];
+    }
+}
+
+/* Bad input or output: hold the last valid motors and wrench for fault_hold_ticks, then cut
+   both to zero and restart every integrating state (it is stale by then). */
 static int32_t hgdo_fault(hgdo_controller_t *c, hgdo_output_t *out, int32_t status)
 {
-    static const float zero[4] = {0.0f, 0.0f, 0.0f, 0.0f};
     c->fault_ticks += (c->fault_ticks < 0x7fffffff) ? 1 : 0;
     if (c->fault_ticks <= c->params.fault_hold_ticks) {
-        hgdo_set_motors(out->motor, c->last_motor);
         out->event_flags = HGDO_FLAG_HOLD;
     } else {
-        hgdo_set_motors(out->motor, zero);
-        hgdo_set_motors(c->last_motor, zero);
+        hgdo_restart(c);
+        hgdo_clear_held(c);
         out->event_flags = HGDO_FLAG_CUT;
     }
+    hgdo_set_motors(out->motor, c->last_motor);
+    hgdo_write_held_wrench(c, out);
     out->status = status;
     return status;
+}
+
+/* The output of an inner tick and the states that can hide from this tick's motors (the law
+   clamps or ignores dhat; the motor model only feeds the next tick) are finite: the sum of
+   them is (NaN/Inf carry through). */
+static int hgdo_inner_state_valid(const hgdo_controller_t *c, const hgdo_output_t *out)
+{
+    float sum = out->thrust_n + out->thrust_cmd_n + c->applied_thrust_n + c->model_thrust_n;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        sum += out->torque_nm[i] + out->torque_cmd_nm[i] + c->obs1.dhat[i] + c->obs1.aux[i] +
+               c->obs1.dhat_rate[i] + c->obs2.dhat[i] + c->obs2.aux[i] + c->obs2.dhat_rate[i] +
+               c->applied_torque_nm[i] + c->model_torque_nm[i];
+    }
+    return hgdo_motors_valid(out->motor) && hgdo_is_finite(sum);
 }
 
 int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
@@ -525,6 +905,12 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
     if (c == 0 || m == 0 || sp == 0) {
         for (int i = 0; i < 4; i++) {
             out->motor[i] = 0.0f;
+        }
+        out->thrust_n = 0.0f;
+        out->thrust_cmd_n = 0.0f;
+        for (int i = 0; i < 3; i++) {
+            out->torque_nm[i] = 0.0f;
+            out->torque_cmd_nm[i] = 0.0f;
         }
         out->status = HGDO_ERR_NULL;
         out->event_flags = HGDO_FLAG_CUT;
@@ -549,6 +935,12 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         return HGDO_OK;
     }
 
+    if (c->fault_ticks > 0) {
+        /* valid input after a hold: each observer's next sample re-anchors it (estimate
+           kept, the increment across the gap dropped); after a cut they restart anyway */
+        hgdo_observer_resync(&c->obs1);
+        hgdo_observer_resync(&c->obs2);
+    }
     const hgdo_derived_t *d = &c->derived;
     uint32_t flags = 0u;
     int outer_due = (tick % (uint32_t)d->ticks_per_outer) == 0u;
@@ -573,14 +965,20 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
     }
     if (inner_due) {
         flags |= hgdo_inner_tick(c, m, out);
-        if (!hgdo_motors_valid(out->motor)) {
-            /* cannot happen with ranged inputs; if it does, the state is suspect: restart it */
-            hgdo_observer_reset(&c->obs1);
-            hgdo_observer_reset(&c->obs2);
-            c->ref.initialised = 0;
+        if (!hgdo_inner_state_valid(c, out)) {
+            /* not seen with ranged inputs and parameters; if it happens, the state is
+               suspect: restart it, and hold the last valid output (then cut) */
+            hgdo_restart(c);
             return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
         }
         hgdo_set_motors(c->last_motor, out->motor);
+        c->held_thrust_n = out->thrust_n;
+        c->held_thrust_cmd_n = out->thrust_cmd_n;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            c->held_torque_nm[i] = out->torque_nm[i];
+            c->held_torque_cmd_nm[i] = out->torque_cmd_nm[i];
+        }
     } else {
         hgdo_set_motors(out->motor, c->last_motor);
     }

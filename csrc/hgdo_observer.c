@@ -56,6 +56,13 @@ int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, int32_t kind, float eps_s, f
     return HGDO_OK;
 }
 
+void hgdo_observer_resync(hgdo_observer_t *o)
+{
+    if (o->initialised) {
+        o->initialised = HGDO_OBSERVER_RESYNC;
+    }
+}
+
 void hgdo_observer_reset(hgdo_observer_t *o)
 {
     HGDO_UNROLL
@@ -116,7 +123,15 @@ static void hgdo_eso_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, c
 void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                           const float w[3])
 {
-    if (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER) {
+    if (o->initialised == HGDO_OBSERVER_RESYNC) {
+        /* re-anchor at x after a gap: the estimate (and the ESO's d') is kept */
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            o->aux[i] = (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER)
+                            ? x[i] - k->eps * o->dhat[i]
+                            : ((k->kind == HGDO_OBSERVER_ESO) ? x[i] : o->aux[i]);
+        }
+    } else if (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER) {
         hgdo_ude_update(o, k, x, w);
     } else if (k->kind == HGDO_OBSERVER_ESO) {
         hgdo_eso_update(o, k, x, w);

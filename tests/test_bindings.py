@@ -94,6 +94,22 @@ def test_nan_in_every_input_field_raises_and_output_stays_safe():
                 assert np.all(np.isfinite(out.motor))
 
 
+def test_input_error_names_a_finite_out_of_range_field():
+    # issue 9, defect 9: finite values beyond the core's plausibility limits are named too
+    ctrl = hgdo.Controller(hgdo.Params.preset("crazyflie"))
+    with pytest.raises(hgdo.InputError) as info:
+        ctrl.step(hgdo.Measurement(position_m=(1e30, 0, 0)), hgdo.Setpoint.hover(), 1)
+    assert info.value.field == "measurement.position_m[0]"
+    assert "measurement.position_m[0]: |1.00e+30| > 1e4 limit" in str(info.value)
+    with pytest.raises(hgdo.InputError) as info:
+        ctrl.step(hgdo.Measurement(), hgdo.Setpoint("attitude", thrust_n=-5e3), 2)
+    assert info.value.field == "setpoint.thrust_n"
+    assert "|5.00e+03| > 1e3 limit" in str(info.value)
+    with pytest.raises(hgdo.InputError) as info:
+        ctrl.step(hgdo.Measurement(gyro_radps=(0, 0, math.nan)), hgdo.Setpoint.hover(), 3)
+    assert info.value.field == "measurement.gyro_radps[2]"
+
+
 def test_wrong_types_and_shapes_raise_clear_errors():
     ctrl = hgdo.Controller()
     with pytest.raises(ValueError, match=r"measurement\.position_m: expected 3"):

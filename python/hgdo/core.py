@@ -45,11 +45,14 @@ FLAGS = {name[len("HGDO_FLAG_"):].lower(): getattr(lib, name)
 
 
 class InputError(HgdoError, ValueError):
-    """The step got a non-finite or out-of-range input; ``.output`` is what was applied."""
+    """The step got a non-finite or out-of-range input; ``.output`` is what was applied and
+    ``.field`` names the first invalid field (e.g. ``"measurement.position_m[0]"``, from the
+    core's ``hgdo_input_check``), or is None when the step failed for another reason."""
 
-    def __init__(self, message: str, output=None):
+    def __init__(self, message: str, output=None, field: Optional[str] = None):
         super().__init__(message)
         self.output = output
+        self.field = field
 
 
 # ---- layout: numpy dtypes built from the compiled struct layout ---------------------------
@@ -220,17 +223,13 @@ class Setpoint:
         c_sp.thrust_n = float(self.thrust_n)
 
 
-def _bad_fields(record: np.void, prefix: str) -> list:
-    """Names of the fields of a measurement/setpoint record that are not finite."""
-    bad = []
-    for name in record.dtype.names:
-        values = np.atleast_1d(record[name])
-        if values.dtype.kind == "f":
-            for i, v in enumerate(values):
-                if not np.isfinite(v):
-                    idx = f"[{i}]" if values.size > 1 else ""
-                    bad.append(f"{prefix}.{name}{idx} = {v}")
-    return bad
+def input_problem(c_meas, c_sp) -> Optional[str]:
+    """The core's reason for rejecting a filled measurement/setpoint pair, naming the first
+    invalid field ("measurement.position_m[0]: |1.00e+30| > 1e4 limit"), or None if valid."""
+    message = ffi.new("char[]", 160)
+    if lib.hgdo_input_check(c_meas, c_sp, message, 160) == lib.HGDO_OK:
+        return None
+    return ffi.string(message).decode()
 
 
 # ---- controller ----------------------------------------------------------------------------
@@ -308,11 +307,9 @@ class Controller:
     def _error(self, status: int, out) -> HgdoError:
         text = STATUS_TEXT.get(status, f"status {status}")
         if status == lib.HGDO_ERR_INPUT:
-            meas = np.frombuffer(ffi.buffer(self._meas), dtype=MEASUREMENT_DTYPE)[0]
-            sp = np.frombuffer(ffi.buffer(self._sp), dtype=SETPOINT_DTYPE)[0]
-            bad = _bad_fields(meas, "measurement") + _bad_fields(sp, "setpoint")
-            detail = ", ".join(bad) if bad else "a value is out of range or the mode is unknown"
-            return InputError(f"hgdo_step rejected its input: {detail} ({text})", out)
+            detail = input_problem(self._meas, self._sp) or "rejected"
+            field = detail.partition(":")[0]
+            return InputError(f"hgdo_step rejected its input: {detail} ({text})", out, field)
         return InputError(f"hgdo_step failed: {text}", out)
 
     def run_batch(self, measurements: np.ndarray, setpoints: np.ndarray,

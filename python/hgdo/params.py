@@ -32,6 +32,44 @@ class ParamError(HgdoError, ValueError):
         self.reason = reason
 
 
+# Plausible range of every float field for a Crazyflie-class vehicle (5 g .. 1 kg), as the C
+# core checks it (hgdo_param_ranges in csrc/hgdo_controller.c, beside each field in
+# csrc/hgdo.h): name -> (lo, hi, zero_ok). Accepted: lo <= x <= hi, or x == 0 when zero_ok;
+# denormals never. tests/test_params_properties.py checks that C and this table agree. The
+# relations between fields (motor_thrust_min_n < motor_thrust_max_n, thrust_min_n <
+# thrust_max_n <= 4 motor_thrust_max_n, Euler eps > dt/2, rates that divide) are checked too.
+PARAM_RANGES = {
+    "mass_kg": (0.005, 1.0, False),
+    "inertia_kgm2": (1e-7, 1e-2, False),
+    "gravity_mps2": (1.0, 20.0, False),
+    "arm_length_m": (0.01, 0.5, False),
+    "thrust_to_torque_m": (1e-4, 0.1, False),
+    "motor_thrust_max_n": (0.01, 20.0, False),
+    "motor_thrust_min_n": (0.0, 20.0, False),
+    "thrust_min_n": (0.0, 80.0, False),
+    "thrust_max_n": (0.01, 80.0, False),
+    "plus_thrust_coeff": (1e-11, 1e-5, False),
+    "plus_torque_coeff": (1e-13, 1e-6, False),
+    "plus_arm_m": (0.01, 0.5, False),
+    "lambda1": (1e-3, 1e3, False),
+    "k1": (0.0, 1e3, False),
+    "gain_l1": (0.0, 1e3, False),
+    "mu1": (1e-3, 1e3, False),
+    "lambda2": (1e-3, 1e3, False),
+    "k2": (0.0, 1e4, False),
+    "gain_l2": (0.0, 1e3, False),
+    "mu2": (1e-3, 1e3, False),
+    "uz_min_mps2": (0.01, 50.0, False),
+    "tilt_max_rad": (0.01, 1.4, False),
+    "ref_wn_radps": (0.1, 1e4, False),
+    "eps1": (1e-4, 10.0, False),
+    "eps2": (1e-4, 10.0, False),
+    "dhat1_limit_mps2": (1e-3, 1e4, True),
+    "dhat2_limit_radps2": (1e-3, 1e5, True),
+    "motor_tau_s": (1e-4, 1.0, True),
+}
+
+
 def _vec3():
     return field(default=(0.0, 0.0, 0.0))
 

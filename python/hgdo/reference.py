@@ -130,6 +130,24 @@ class Observer:
         self.dhat = [0.0, 0.0, 0.0]
         self.x_prev = [0.0, 0.0, 0.0]
         self.initialised = False
+        self.resync_pending = False
+
+    def resync(self) -> None:
+        """After a gap in the samples (hgdo_observer_resync): the next sample only re-anchors
+        the observer at x, keeping the estimate."""
+        if self.initialised:
+            self.resync_pending = True
+
+    def _reanchor(self, x: Sequence[float]) -> None:
+        """The kind-specific internal state consistent with dhat at the sample x."""
+
+    def _take_resync(self, x: Sequence[float]) -> bool:
+        if not self.resync_pending:
+            return False
+        self._reanchor(x)
+        self.x_prev = [float(x[0]), float(x[1]), float(x[2])]
+        self.resync_pending = False
+        return True
 
     def update(self, x: Sequence[float], w: Sequence[float]) -> None:
         """Feed the rate state x (now) and the known model part w held over the interval.
@@ -137,6 +155,8 @@ class Observer:
         SPEC 3: dhat[k+1] = a dhat[k] + (1 - a) w[k] + c (x[k+1] - x[k]); the first sample is
         only stored (dhat stays 0).
         """
+        if self._take_resync(x):
+            return
         if self.initialised:
             a, b, c = self.coef
             d, xp = self.dhat, self.x_prev
@@ -158,7 +178,12 @@ class UdeObserver(Observer):
         super().reset()
         self.z = [0.0, 0.0, 0.0]
 
+    def _reanchor(self, x: Sequence[float]) -> None:
+        self.z = [x[i] - self.tau * self.dhat[i] for i in range(3)]
+
     def update(self, x: Sequence[float], w: Sequence[float]) -> None:
+        if self._take_resync(x):
+            return
         a, b, c = self.coef
         tau = self.tau
         if self.initialised:
@@ -188,7 +213,12 @@ class EsoObserver(Observer):
         self.x_hat = [0.0, 0.0, 0.0]
         self.d_rate = [0.0, 0.0, 0.0]
 
+    def _reanchor(self, x: Sequence[float]) -> None:
+        self.x_hat = [float(v) for v in x]
+
     def update(self, x: Sequence[float], w: Sequence[float]) -> None:
+        if self._take_resync(x):
+            return
         dt = self.dt
         l1, l2, l3 = self.gains
         if self.initialised:
@@ -620,14 +650,21 @@ class ReferenceController:
         self.applied_torque = [0.0, 0.0, 0.0]
         self.model_thrust = 0.0               # motor-model states
         self.model_torque = [0.0, 0.0, 0.0]
+        self.model_initialised = False        # starts at the first applied wrench
         self.accel_sum = [0.0, 0.0, 0.0]      # sum of b(eta) T_app/m since the last outer tick
         self.accel_count = 0
+
+    def _clear_held(self) -> None:
+        """The held output to zero: motors and wrench of the last valid inner tick."""
         self.last_motor = [0.0, 0.0, 0.0, 0.0]
-        self.fault_ticks = 0
+        self.held_wrench = {"thrust_n": 0.0, "torque_nm": [0.0, 0.0, 0.0], "thrust_cmd_n": 0.0,
+                            "torque_cmd_nm": [0.0, 0.0, 0.0]}
 
     def reset(self) -> None:
         """Start state, and a zeroed output (as hgdo.Controller.reset)."""
         self._reset_state()
+        self._clear_held()
+        self.fault_ticks = 0
         self.out = _zero_output()
 
     # -- one tick ----------------------------------------------------------------------------
@@ -675,7 +712,8 @@ class ReferenceController:
         pos, vel, eta, gyro = meas
         mode, sp_pos, sp_vel, sp_acc, sp_yaw, sp_eta, sp_thrust = sp
 
-        # (a) input check: nothing changes except the fault counter and the motor output
+        # (a) input check: hold the last valid motors and wrench (state untouched), then cut
+        # both and restart every integrating state
         if (mode < 0 or _bad(pos, LIMIT_POSITION_M) or _bad(vel, LIMIT_VELOCITY_MPS)
                 or _bad(eta, LIMIT_ANGLE_RAD) or _bad(gyro, LIMIT_GYRO_RADPS)
                 or _bad(sp_pos, LIMIT_POSITION_M) or _bad(sp_vel, LIMIT_VELOCITY_MPS)
@@ -685,15 +723,20 @@ class ReferenceController:
             if self.fault_ticks <= cfg.fault_hold_ticks:
                 out["event_flags"] = F_HOLD
             else:
-                self.last_motor = [0.0, 0.0, 0.0, 0.0]
+                self._reset_state()
+                self._clear_held()
                 out["event_flags"] = F_CUT
             out["motor"] = list(self.last_motor)
+            for name, value in self.held_wrench.items():
+                out[name] = list(value) if isinstance(value, list) else value
             out["status"] = STATUS_ERR_INPUT
             return
 
         # (b) null setpoint: zero thrust, full reset
         if mode == MODE_OFF:
             self._reset_state()
+            self._clear_held()
+            self.fault_ticks = 0
             out["motor"] = [0.0, 0.0, 0.0, 0.0]
             out["thrust_n"] = 0.0
             out["thrust_cmd_n"] = 0.0
@@ -703,6 +746,10 @@ class ReferenceController:
             out["event_flags"] = F_CUT
             return
 
+        if self.fault_ticks > 0:
+            # valid input after a hold: the observers re-anchor at their next sample
+            self.obs1.resync()
+            self.obs2.resync()
         flags = 0
         outer_due = tick % cfg.ticks_per_outer == 0
         inner_due = tick % cfg.ticks_per_inner == 0
@@ -788,7 +835,12 @@ class ReferenceController:
                 self.thrust_cmd, torque_cmd, cfg.arm, cfg.kappa, cfg.fmax, cfg.fmin)
         flags |= mix_flags
 
-        # motor model seen by the observers (SPEC 3): interval mean, then the end state
+        # motor model seen by the observers (SPEC 3): interval mean, then the end state; it
+        # starts at the first applied wrench (the motors produce it: no start-up dip)
+        if not self.model_initialised:
+            self.model_thrust = thrust_app
+            self.model_torque = list(torque_app)
+            self.model_initialised = True
         lag_end, lag_mean = cfg.lag_end, cfg.lag_mean
         self.applied_thrust = thrust_app + (self.model_thrust - thrust_app) * lag_mean
         self.model_thrust = thrust_app + (self.model_thrust - thrust_app) * lag_end
@@ -803,6 +855,8 @@ class ReferenceController:
         self.accel_count += 1
 
         self.last_motor = list(motor)
+        self.held_wrench = {"thrust_n": thrust_app, "torque_nm": list(torque_app),
+                            "thrust_cmd_n": self.thrust_cmd, "torque_cmd_nm": list(torque_cmd)}
         out["motor"] = list(motor)
         out["thrust_n"] = thrust_app
         out["torque_nm"] = list(torque_app)

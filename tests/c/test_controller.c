@@ -229,10 +229,14 @@ static void bad_input_never_reaches_the_motors(void)
                         float expected = (tick <= 43u) ? held[i] : 0.0f;
                         CHECK(out.motor[i] == expected);
                     }
+                    if (tick == 43u) {
+                        /* the observers are untouched by rejected ticks during the hold */
+                        CHECK(memcmp(&obs1, &c.obs1, sizeof obs1) == 0);
+                        CHECK(memcmp(&obs2, &c.obs2, sizeof obs2) == 0);
+                    }
                 }
-                /* the observers are untouched by rejected ticks */
-                CHECK(memcmp(&obs1, &c.obs1, sizeof obs1) == 0);
-                CHECK(memcmp(&obs2, &c.obs2, sizeof obs2) == 0);
+                /* and restarted by the cut (test_safety.c checks the whole state) */
+                CHECK(c.obs1.initialised == 0 && c.obs2.initialised == 0);
             }
         }
     }

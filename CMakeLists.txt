@@ -115,6 +115,9 @@ foreach(test_src ${HGDO_C_TESTS})
   add_test(NAME ${test_name} COMMAND ${test_name})
 endforeach()
 
+# Fuzz harnesses (tests/fuzz/README in its CMakeLists.txt), run by ctest in a quick mode.
+add_subdirectory(tests/fuzz)
+
 # Host microbenchmarks (print figures; not tests): the core compiled at -O2 (bench_step) and
 # at the firmware's -Os (bench_step_os), each with its own copy of the core objects.
 foreach(variant O2 Os)

@@ -1,7 +1,7 @@
 /* Walk of every float in a hgdo_controller_t (parameters, derived coefficients and state),
    independent of the core's own hgdo_state_finite: the struct is read as 32-bit words and the
    words that hold an int32_t are skipped by their offsetof. Shared by tests/c/test_safety.c and
-   tests/fuzz/fuzz_common.c. */
+   tests/fuzz/fuzz_core.c. */
 #ifndef HGDO_TEST_STATE_WALK_H
 #define HGDO_TEST_STATE_WALK_H
 
@@ -33,22 +33,26 @@ static const size_t state_walk_int_offsets[] = {
     offsetof(hgdo_controller_t, fault_ticks),
 };
 
-/* Byte offset of the first non-finite float of c, or -1 if every float is finite. */
+/* Byte offset of the first non-finite float of c, or -1 if every float is finite. The mask
+   of int32_t words is built on the first call (test code: a static is fine here). */
 static long state_walk_first_nonfinite(const hgdo_controller_t *c)
 {
-    const size_t n_ints = sizeof state_walk_int_offsets / sizeof state_walk_int_offsets[0];
-    for (size_t offset = 0; offset + sizeof(float) <= sizeof *c; offset += sizeof(float)) {
-        int is_int = 0;
+    enum { WORDS = sizeof(hgdo_controller_t) / sizeof(float) };
+    static unsigned char is_int[WORDS];
+    static int mask_ready = 0;
+    if (!mask_ready) {
+        const size_t n_ints = sizeof state_walk_int_offsets / sizeof state_walk_int_offsets[0];
         for (size_t k = 0; k < n_ints; k++) {
-            is_int |= state_walk_int_offsets[k] == offset;
+            is_int[state_walk_int_offsets[k] / sizeof(float)] = 1;
         }
-        if (is_int) {
-            continue;
-        }
-        uint32_t bits;
-        memcpy(&bits, (const unsigned char *)c + offset, sizeof bits);
-        if ((bits & 0x7f800000u) == 0x7f800000u) { /* exponent all ones: Inf or NaN */
-            return (long)offset;
+        mask_ready = 1;
+    }
+    uint32_t words[WORDS];
+    memcpy(words, c, sizeof words);
+    for (size_t w = 0; w < WORDS; w++) {
+        /* exponent all ones: Inf or NaN */
+        if (!is_int[w] && (words[w] & 0x7f800000u) == 0x7f800000u) {
+            return (long)(w * sizeof(float));
         }
     }
     return -1;

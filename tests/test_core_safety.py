@@ -1,0 +1,119 @@
+"""Issue 9's core defects, reproduced through the Python API (each failed before the fix).
+
+The C side (tests/c/test_safety.c, tests/fuzz/fuzz_core.c) checks the same behaviour on the
+core directly; these are the repros the issue gives, in the form a user would hit them.
+"""
+import math
+
+import numpy as np
+import pytest
+
+import hgdo
+from hgdo import Controller, Measurement, Params, Setpoint, sim
+from hgdo.params import ParamError
+from hgdo.plant import PlantParams
+
+HOVER = Setpoint.hover((0.0, 0.0, 0.5))
+
+
+def _run(ctrl, n, measurement, setpoint, first_tick):
+    return [ctrl.step(measurement(k), setpoint, first_tick + k, check=False) for k in range(n)]
+
+
+def _wrench(out):
+    return np.array([out.thrust_n, out.thrust_cmd_n, *out.torque_nm, *out.torque_cmd_nm])
+
+
+def test_wrench_is_held_then_cut_with_the_motors():
+    # defect 1 (core part): 2 s of NaN position; before, thrust_n stayed at 0.18 N
+    ctrl = Controller(Params.preset("crazyflie"))
+    last = _run(ctrl, 500, lambda k: Measurement(position_m=(0, 0, 0.5)), HOVER, 1)[-1]
+    outs = _run(ctrl, 2000, lambda k: Measurement(position_m=(math.nan, 0, 0.5)), HOVER, 501)
+    for k, out in enumerate(outs, start=1):
+        assert np.all(np.isfinite(_wrench(out)))
+        if k <= 50:  # fault_hold_ticks: the last valid wrench and motors, exactly
+            np.testing.assert_array_equal(_wrench(out), _wrench(last))
+            np.testing.assert_array_equal(out.motor, last.motor)
+        else:
+            assert not np.any(_wrench(out)) and not np.any(out.motor)
+
+
+def test_set_params_with_a_huge_ref_wn_is_rejected_and_nothing_breaks():
+    # defect 3 repro: ref_wn 1e20 for 20 ticks then back; before, 750 of 3000 ticks failed
+    p = Params.preset("crazyflie")
+    ctrl = Controller(p)
+    level = lambda k: Measurement(position_m=(0, 0, 0.5))  # noqa: E731
+    _run(ctrl, 500, level, HOVER, 1)
+    with pytest.raises(ParamError) as info:
+        ctrl.set_params(p.replace(ref_wn_radps=1e20))
+    assert info.value.field == "ref_wn_radps"
+    ctrl.set_params(p.replace(ref_wn_radps=1e4))  # the largest accepted value
+    _run(ctrl, 20, level, HOVER, 501)
+    ctrl.set_params(p)
+    outs = _run(ctrl, 3000, level, HOVER, 521)
+    assert sum(o.status != 0 for o in outs) == 0
+    assert hgdo.core.lib.hgdo_state_finite(ctrl._c) == 1
+
+
+@pytest.mark.parametrize("observer", ["ude", "ude_paper", "eso"])
+def test_switching_the_observer_at_speed_does_not_kick(observer):
+    # defect 6: HGDO -> UDE at 0.5 m/s; before, dhat1x jumped to 7 m/s^2 and the pitch command
+    # went to the 30 deg tilt cone
+    p = Params.preset("crazyflie")
+    ctrl = Controller(p)
+
+    def moving(k0):
+        return lambda k: Measurement(position_m=(0.5e-3 * (k0 + k), 0, 0.5),
+                                     velocity_mps=(0.5, 0, 0))
+
+    def tracking(k):
+        return Setpoint("position", position_m=(0.5e-3 * k, 0, 0.5), velocity_mps=(0.5, 0, 0))
+
+    outs = [ctrl.step(moving(0)(k), tracking(k), k, check=False) for k in range(1, 2001)]
+    before = outs[-1]
+    ctrl.set_params(p.replace(observer=observer))
+    after = [ctrl.step(moving(0)(k), tracking(k), k) for k in range(2001, 2201)]
+    jump = max(abs(o.dhat1_mps2[0] - before.dhat1_mps2[0]) for o in after)
+    pitch = max(abs(o.eta_cmd_rad[1]) for o in after)
+    # steady synthetic flight: the estimate may only drift by its settling residue
+    assert jump < 0.01, jump
+    assert pitch < math.radians(5.0), math.degrees(pitch)
+
+
+@pytest.mark.parametrize("preset", ["crazyflie", "paper"])
+def test_recovery_after_a_long_outage_has_no_stale_spike(preset):
+    # defect 7: 2 s of NaN, valid input returns with the vehicle falling at 19.62 m/s; before,
+    # max |dhat1| was 298 m/s^2 (crazyflie) / 1240 m/s^2 (paper)
+    p = Params.preset(preset)
+    ctrl = Controller(p)
+    _run(ctrl, 1000, lambda k: Measurement(position_m=(0, 0, 0.5)), HOVER, 1)
+    _run(ctrl, 2000, lambda k: Measurement(position_m=(math.nan, 0, 0.5)), HOVER, 1001)
+    falling = lambda k: Measurement(position_m=(0, 0, 0.3), velocity_mps=(0, 0, -19.62))  # noqa
+    outs = _run(ctrl, 200, falling, HOVER, 3001)
+    fresh = Controller(p)
+    fresh_outs = _run(fresh, 200, falling, HOVER, 3001)
+    # recovery is a fresh start: the same motors and wrench bit for bit
+    for a, b in zip(outs, fresh_outs):
+        np.testing.assert_array_equal(a.motor, b.motor)
+        np.testing.assert_array_equal(_wrench(a), _wrench(b))
+    # what is left is the consistent estimate of this input, |g - T/m| <= max(g, Tmax/m - g)
+    bound = max(p.gravity_mps2, p.thrust_max_n / p.mass_kg - p.gravity_mps2)
+    assert max(np.abs(o.dhat1_mps2).max() for o in outs) <= bound * 1.0001
+
+
+@pytest.mark.parametrize("motor_tau_s", [0.03, 0.05, 0.07])
+def test_no_start_up_dip_when_started_airborne_at_hover(motor_tau_s):
+    # defect 8: before, the observer's motor model started at 0 N and the vehicle dipped
+    # 59 / 60 / 63 mm in the first second (crazyflie preset, this plant lag)
+    flight = sim.fly(Params.preset("crazyflie"), PlantParams.crazyflie(motor_tau=motor_tau_s),
+                     1.0, sim.hover((0.0, 0.0, 0.5)))
+    dip = 0.5 - flight.position[:, 2].min()
+    # measured 0.7-0.8 mm after; 5 mm leaves room for retuned gains, 12x under the old dip
+    assert dip < 0.005, dip
+
+
+def test_input_error_message_names_the_field_and_the_limit():
+    ctrl = Controller(Params.preset("crazyflie"))
+    with pytest.raises(hgdo.InputError, match=r"measurement\.position_m\[0\]: \|1\.00e\+30\| "
+                                              r"> 1e4 limit"):
+        ctrl.step(Measurement(position_m=(1e30, 0, 0)), HOVER, 1)

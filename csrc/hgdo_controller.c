@@ -277,42 +277,45 @@ static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d);
         }                                                                                      \
     } while (0)
 
-/* The derived coefficients, each named by the parameter it comes from: finite, and the
-   observer poles inside the unit circle. */
-static int32_t hgdo_check_derived(const hgdo_params_t *p, char *message, uint32_t message_size)
+/* Derive the coefficients of p into d and check them, each named by the parameter it comes
+   from: finite, and the observer poles inside the unit circle. */
+static int32_t hgdo_check_derived(const hgdo_params_t *p, char *message, uint32_t message_size,
+                                  hgdo_derived_t *derived)
 {
-    hgdo_derived_t d;
-    int32_t status = hgdo_derive(p, &d);
+    const hgdo_derived_t *d = derived;
+    int32_t status = hgdo_derive(p, derived);
     HGDO_REQUIRE(status == HGDO_OK, "eps1", "observer or reference filter coefficients invalid");
-    const uint32_t obs_floats = (uint32_t)((sizeof d.obs1 - offsetof(hgdo_observer_coef_t, a)) /
+    const uint32_t obs_floats = (uint32_t)((sizeof d->obs1 - offsetof(hgdo_observer_coef_t, a)) /
                                            sizeof(float));
-    HGDO_REQUIRE(hgdo_all_finite(&d.obs1.a, obs_floats) && d.obs1.a > -1.0f && d.obs1.a < 1.0f,
+    HGDO_REQUIRE(hgdo_all_finite(&d->obs1.a, obs_floats) && d->obs1.a > -1.0f && d->obs1.a < 1.0f,
                  "eps1", "derived observer coefficients not finite or the pole unstable");
-    HGDO_REQUIRE(hgdo_all_finite(&d.obs2.a, obs_floats) && d.obs2.a > -1.0f && d.obs2.a < 1.0f,
+    HGDO_REQUIRE(hgdo_all_finite(&d->obs2.a, obs_floats) && d->obs2.a > -1.0f && d->obs2.a < 1.0f,
                  "eps2", "derived observer coefficients not finite or the pole unstable");
-    HGDO_REQUIRE(hgdo_all_finite(&d.ref.phi11, 6u), "ref_wn_radps",
+    HGDO_REQUIRE(hgdo_all_finite(&d->ref.phi11, 6u), "ref_wn_radps",
                  "derived reference filter coefficients (wn^2, exp(-wn dt)) not finite");
-    HGDO_REQUIRE(hgdo_all_finite(d.inv_inertia, 3u) && hgdo_all_finite(d.f2_coef, 3u),
+    HGDO_REQUIRE(hgdo_all_finite(d->inv_inertia, 3u) && hgdo_all_finite(d->f2_coef, 3u),
                  "inertia_kgm2", "derived 1/J or inertia ratios not finite");
-    HGDO_REQUIRE(hgdo_all_finite(d.inv_mu1, 3u), "mu1", "derived 1/mu1 not finite");
-    HGDO_REQUIRE(hgdo_all_finite(d.inv_mu2, 3u), "mu2", "derived 1/mu2 not finite");
-    HGDO_REQUIRE(hgdo_is_finite(d.tan_tilt_max) && d.tan_tilt_max > 0.0f, "tilt_max_rad",
+    HGDO_REQUIRE(hgdo_all_finite(d->inv_mu1, 3u), "mu1", "derived 1/mu1 not finite");
+    HGDO_REQUIRE(hgdo_all_finite(d->inv_mu2, 3u), "mu2", "derived 1/mu2 not finite");
+    HGDO_REQUIRE(hgdo_is_finite(d->tan_tilt_max) && d->tan_tilt_max > 0.0f, "tilt_max_rad",
                  "derived tan(tilt_max) not finite and > 0");
-    HGDO_REQUIRE(hgdo_is_finite(d.inv_4arm), "arm_length_m", "derived 1/(4a) not finite");
-    HGDO_REQUIRE(hgdo_is_finite(d.inv_4kappa), "thrust_to_torque_m",
+    HGDO_REQUIRE(hgdo_is_finite(d->inv_4arm), "arm_length_m", "derived 1/(4a) not finite");
+    HGDO_REQUIRE(hgdo_is_finite(d->inv_4kappa), "thrust_to_torque_m",
                  "derived 1/(4 kappa) not finite");
-    HGDO_REQUIRE(hgdo_is_finite(d.inv_motor_thrust_max), "motor_thrust_max_n",
+    HGDO_REQUIRE(hgdo_is_finite(d->inv_motor_thrust_max), "motor_thrust_max_n",
                  "derived 1/motor_thrust_max not finite");
-    HGDO_REQUIRE(hgdo_is_finite(d.plus_collective_gain) && hgdo_is_finite(d.plus_arm_gain) &&
-                     hgdo_is_finite(d.plus_yaw_gain) && hgdo_is_finite(d.plus_kq_over_kt),
+    HGDO_REQUIRE(hgdo_is_finite(d->plus_collective_gain) && hgdo_is_finite(d->plus_arm_gain) &&
+                     hgdo_is_finite(d->plus_yaw_gain) && hgdo_is_finite(d->plus_kq_over_kt),
                  "plus_thrust_coeff", "derived '+' mixer gains not finite");
-    HGDO_REQUIRE(d.lag_end >= 0.0f && d.lag_end < 1.0f && d.lag_mean >= 0.0f &&
-                     d.lag_mean <= 1.0f,
+    HGDO_REQUIRE(d->lag_end >= 0.0f && d->lag_end < 1.0f && d->lag_mean >= 0.0f &&
+                     d->lag_mean <= 1.0f,
                  "motor_tau_s", "derived motor-model weights outside [0, 1]");
     return HGDO_OK;
 }
 
-int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t message_size)
+/* hgdo_params_check, leaving the derived coefficients of a valid p in derived. */
+static int32_t hgdo_validate(const hgdo_params_t *p, char *message, uint32_t message_size,
+                             hgdo_derived_t *derived)
 {
     if (p == 0) {
         return hgdo_reject(message, message_size, "params", "NULL pointer");
@@ -350,13 +353,19 @@ int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t messag
         HGDO_REQUIRE(dt_outer < 2.0f * p->eps1, "eps1", "Euler needs eps1 > dt_outer/2");
         HGDO_REQUIRE(dt_inner < 2.0f * p->eps2, "eps2", "Euler needs eps2 > dt_inner/2");
     }
-    if (hgdo_check_derived(p, message, message_size) != HGDO_OK) {
+    if (hgdo_check_derived(p, message, message_size, derived) != HGDO_OK) {
         return HGDO_ERR_PARAM;
     }
     if (message != 0 && message_size > 0u) {
         message[0] = '\0';
     }
     return HGDO_OK;
+}
+
+int32_t hgdo_params_check(const hgdo_params_t *p, char *message, uint32_t message_size)
+{
+    hgdo_derived_t derived;
+    return hgdo_validate(p, message, message_size, &derived);
 }
 
 /* Derived coefficients from range-checked parameters. */
@@ -512,17 +521,20 @@ static void hgdo_observer_carry_over(hgdo_observer_t *o, const hgdo_observer_coe
     }
 }
 
-int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p)
+/* Validate p and derive its coefficients into derived; HGDO_OK or the error. */
+static int32_t hgdo_prepare(const hgdo_controller_t *c, const hgdo_params_t *p,
+                            hgdo_derived_t *derived)
 {
     if (c == 0 || p == 0) {
         return HGDO_ERR_NULL;
     }
-    int32_t status = hgdo_params_check(p, 0, 0u);
-    if (status != HGDO_OK) {
-        return status;
-    }
+    return hgdo_validate(p, 0, 0u, derived);
+}
+
+int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p)
+{
     hgdo_derived_t derived;
-    status = hgdo_derive(p, &derived);
+    int32_t status = hgdo_prepare(c, p, &derived);
     if (status != HGDO_OK) {
         return status;
     }
@@ -539,15 +551,8 @@ int32_t hgdo_set_params(hgdo_controller_t *c, const hgdo_params_t *p)
 
 int32_t hgdo_init(hgdo_controller_t *c, const hgdo_params_t *p)
 {
-    if (c == 0 || p == 0) {
-        return HGDO_ERR_NULL;
-    }
-    int32_t status = hgdo_params_check(p, 0, 0u);
-    if (status != HGDO_OK) {
-        return status;
-    }
     hgdo_derived_t derived;
-    status = hgdo_derive(p, &derived);
+    int32_t status = hgdo_prepare(c, p, &derived);
     if (status != HGDO_OK) {
         return status;
     }

@@ -5,31 +5,9 @@
 #include <string.h>
 
 #include "check.h"
+#include "fixtures.h"
 #include "hgdo.h"
 
-static hgdo_params_t preset(int32_t which)
-{
-    hgdo_params_t p;
-    hgdo_params_preset(&p, which);
-    return p;
-}
-
-static hgdo_measurement_t level_at(float z)
-{
-    hgdo_measurement_t m;
-    memset(&m, 0, sizeof m);
-    m.position_m[2] = z;
-    return m;
-}
-
-static hgdo_setpoint_t hover_at(float z)
-{
-    hgdo_setpoint_t sp;
-    memset(&sp, 0, sizeof sp);
-    sp.mode = HGDO_MODE_POSITION;
-    sp.position_m[2] = z;
-    return sp;
-}
 
 static void presets_are_valid(void)
 {

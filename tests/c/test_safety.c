@@ -7,42 +7,25 @@
 #include <string.h>
 
 #include "check.h"
+#include "fixtures.h"
 #include "hgdo.h"
 #include "state_walk.h"
 
-static hgdo_params_t preset(int32_t which)
+/* Initialise c with p and hover level at 0.5 m for ticks 1 .. n (m, sp, out set up for the
+   caller); returns the next tick and the number of ticks that were not HGDO_OK. */
+static uint32_t hover_for(hgdo_controller_t *c, const hgdo_params_t *p, uint32_t n,
+                          hgdo_measurement_t *m, hgdo_setpoint_t *sp, hgdo_output_t *out,
+                          int *not_ok)
 {
-    hgdo_params_t p;
-    hgdo_params_preset(&p, which);
-    return p;
-}
-
-static hgdo_measurement_t level_at(float z)
-{
-    hgdo_measurement_t m;
-    memset(&m, 0, sizeof m);
-    m.position_m[2] = z;
-    return m;
-}
-
-static hgdo_setpoint_t hover_at(float z)
-{
-    hgdo_setpoint_t sp;
-    memset(&sp, 0, sizeof sp);
-    sp.mode = HGDO_MODE_POSITION;
-    sp.position_m[2] = z;
-    return sp;
-}
-
-/* Wrench fields of an output, in a fixed order, for comparisons. */
-static void wrench_of(const hgdo_output_t *out, float w[8])
-{
-    w[0] = out->thrust_n;
-    w[1] = out->thrust_cmd_n;
-    for (int i = 0; i < 3; i++) {
-        w[2 + i] = out->torque_nm[i];
-        w[5 + i] = out->torque_cmd_nm[i];
+    CHECK(hgdo_init(c, p) == HGDO_OK);
+    *m = level_at(0.5f);
+    *sp = hover_at(0.5f);
+    memset(out, 0, sizeof *out);
+    *not_ok = 0;
+    for (uint32_t tick = 1; tick <= n; tick++) {
+        *not_ok += hgdo_step(c, m, sp, tick, out) != HGDO_OK;
     }
+    return n + 1u;
 }
 
 /* Defect 1: hover 500 ticks, then 2000 ticks of NaN position: the wrench is the last valid
@@ -51,15 +34,12 @@ static void wrench_is_held_then_cut_with_the_motors(void)
 {
     hgdo_controller_t c;
     hgdo_params_t p = preset(HGDO_PRESET_CRAZYFLIE);
-    CHECK(hgdo_init(&c, &p) == HGDO_OK);
-    hgdo_measurement_t m = level_at(0.5f);
-    hgdo_setpoint_t sp = hover_at(0.5f);
+    hgdo_measurement_t m;
+    hgdo_setpoint_t sp;
     hgdo_output_t out;
-    memset(&out, 0, sizeof out);
-    uint32_t tick = 1;
-    for (; tick <= 500; tick++) {
-        CHECK(hgdo_step(&c, &m, &sp, tick, &out) == HGDO_OK);
-    }
+    int not_ok;
+    uint32_t tick = hover_for(&c, &p, 500u, &m, &sp, &out, &not_ok);
+    CHECK(not_ok == 0);
     float motor[4], wrench[8];
     memcpy(motor, out.motor, sizeof motor);
     wrench_of(&out, wrench);
@@ -95,15 +75,11 @@ static void output_fault_restarts_every_state(void)
         if (variant == 2) {
             p.observer = HGDO_OBSERVER_OFF; /* the law ignores dhat: the check must not */
         }
-        CHECK(hgdo_init(&c, &p) == HGDO_OK);
-        hgdo_measurement_t m = level_at(0.5f);
-        hgdo_setpoint_t sp = hover_at(0.5f);
+        hgdo_measurement_t m;
+        hgdo_setpoint_t sp;
         hgdo_output_t out;
-        memset(&out, 0, sizeof out);
-        uint32_t tick = 1;
-        for (; tick <= 300; tick++) {
-            hgdo_step(&c, &m, &sp, tick, &out);
-        }
+        int not_ok;
+        uint32_t tick = hover_for(&c, &p, 300u, &m, &sp, &out, &not_ok);
         float motor[4];
         memcpy(motor, out.motor, sizeof motor);
         if (variant == 0) {
@@ -140,15 +116,11 @@ static void set_params_cannot_poison_the_state(void)
     char msg[128];
     hgdo_controller_t c;
     hgdo_params_t p = preset(HGDO_PRESET_CRAZYFLIE);
-    CHECK(hgdo_init(&c, &p) == HGDO_OK);
-    hgdo_measurement_t m = level_at(0.5f);
-    hgdo_setpoint_t sp = hover_at(0.5f);
+    hgdo_measurement_t m;
+    hgdo_setpoint_t sp;
     hgdo_output_t out;
-    memset(&out, 0, sizeof out);
-    uint32_t tick = 1;
-    for (; tick <= 500; tick++) {
-        hgdo_step(&c, &m, &sp, tick, &out);
-    }
+    int not_ok;
+    uint32_t tick = hover_for(&c, &p, 500u, &m, &sp, &out, &not_ok);
     hgdo_params_t wild = p;
     wild.ref_wn_radps = 1e20f;
     CHECK(hgdo_params_check(&wild, msg, sizeof msg) == HGDO_ERR_PARAM);
@@ -295,15 +267,11 @@ static void recovery_after_a_hold_does_not_kick_the_observers(void)
 {
     hgdo_controller_t c;
     hgdo_params_t p = preset(HGDO_PRESET_CRAZYFLIE);
-    CHECK(hgdo_init(&c, &p) == HGDO_OK);
-    hgdo_measurement_t m = level_at(0.5f);
-    hgdo_setpoint_t sp = hover_at(0.5f);
+    hgdo_measurement_t m;
+    hgdo_setpoint_t sp;
     hgdo_output_t out;
-    memset(&out, 0, sizeof out);
-    uint32_t tick = 1;
-    for (; tick <= 1000; tick++) {
-        hgdo_step(&c, &m, &sp, tick, &out);
-    }
+    int not_ok;
+    uint32_t tick = hover_for(&c, &p, 1000u, &m, &sp, &out, &not_ok);
     float before = c.obs1.dhat[2];
     hgdo_measurement_t bad = m;
     bad.gyro_radps[0] = INFINITY;

@@ -26,6 +26,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fixtures.h"
 #include "fuzz_common.h"
 #include "state_walk.h"
 
@@ -34,16 +35,6 @@ typedef struct {
     uint64_t writes_valid, writes_accepted, writes_invalid, writes_rejected;
     uint64_t input_faults, holds, cuts;
 } fuzz_stats_t;
-
-static void wrench_of(const hgdo_output_t *out, float w[8])
-{
-    w[0] = out->thrust_n;
-    w[1] = out->thrust_cmd_n;
-    for (int i = 0; i < 3; i++) {
-        w[2 + i] = out->torque_nm[i];
-        w[5 + i] = out->torque_cmd_nm[i];
-    }
-}
 
 static int all_finite(const float *v, int n)
 {

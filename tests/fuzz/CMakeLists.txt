@@ -1,5 +1,7 @@
 # Fuzz harnesses (issue 9): built with the host's warnings and, under -DHGDO_SANITIZE=ON, with
-# ASan + UBSan like the unit tests. fuzz_common is the episode generator shared by harnesses.
+# ASan + UBSan like the unit tests. fuzz_common is the episode generator shared by harnesses:
+# a firmware-adapter harness (fuzz_adapter.c) links hgdo_fuzz_common and the adapter objects,
+# and converts each episode tick's SI measurement/setpoint to firmware units.
 add_library(hgdo_fuzz_common STATIC fuzz_common.c)
 target_include_directories(hgdo_fuzz_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
   ${CMAKE_SOURCE_DIR}/tests/c)

@@ -231,38 +231,6 @@ void fuzz_episode_next(fuzz_rng_t *r, fuzz_episode_t *e, uint32_t tick, hgdo_mea
     ev->param_write = (p < 2u) ? FUZZ_PARAMS_VALID : ((p < 4u) ? FUZZ_PARAMS_INVALID : 0);
 }
 
-/* Float fields of hgdo_params_t with their plausible ranges (csrc/hgdo.h), for valid moves. */
-typedef struct {
-    size_t offset;
-    uint32_t count;
-    float lo, hi;
-} fuzz_param_range_t;
-
-#define FUZZ_PR(field, count, lo, hi) {offsetof(hgdo_params_t, field), count, lo, hi}
-static const fuzz_param_range_t fuzz_param_ranges[] = {
-    FUZZ_PR(mass_kg, 1, 0.005f, 1.0f),          FUZZ_PR(inertia_kgm2, 3, 1e-7f, 1e-2f),
-    FUZZ_PR(gravity_mps2, 1, 1.0f, 20.0f),      FUZZ_PR(arm_length_m, 1, 0.01f, 0.5f),
-    FUZZ_PR(thrust_to_torque_m, 1, 1e-4f, 0.1f), FUZZ_PR(plus_thrust_coeff, 1, 1e-11f, 1e-5f),
-    FUZZ_PR(plus_torque_coeff, 1, 1e-13f, 1e-6f), FUZZ_PR(plus_arm_m, 1, 0.01f, 0.5f),
-    FUZZ_PR(lambda1, 3, 1e-3f, 1e3f),           FUZZ_PR(k1, 3, 0.0f, 1e3f),
-    FUZZ_PR(gain_l1, 3, 0.0f, 1e3f),            FUZZ_PR(mu1, 3, 1e-3f, 1e3f),
-    FUZZ_PR(lambda2, 3, 1e-3f, 1e3f),           FUZZ_PR(k2, 3, 0.0f, 1e4f),
-    FUZZ_PR(gain_l2, 3, 0.0f, 1e3f),            FUZZ_PR(mu2, 3, 1e-3f, 1e3f),
-    FUZZ_PR(uz_min_mps2, 1, 0.01f, 50.0f),      FUZZ_PR(tilt_max_rad, 1, 0.01f, 1.4f),
-    FUZZ_PR(ref_wn_radps, 1, 0.1f, 1e4f),       FUZZ_PR(eps1, 1, 1e-4f, 10.0f),
-    FUZZ_PR(eps2, 1, 1e-4f, 10.0f),             FUZZ_PR(dhat1_limit_mps2, 1, 0.0f, 1e4f),
-    FUZZ_PR(dhat2_limit_radps2, 1, 0.0f, 1e5f), FUZZ_PR(motor_tau_s, 1, 0.0f, 1.0f),
-};
-
-/* Log-uniform in [lo, hi] (0 allowed when lo is 0). */
-static float fuzz_log_range(fuzz_rng_t *r, float lo, float hi)
-{
-    if (lo <= 0.0f) {
-        return (fuzz_below(r, 4u) == 0u) ? 0.0f : hi * powf(10.0f, -6.0f * fuzz_unit(r));
-    }
-    return lo * powf(hi / lo, fuzz_unit(r));
-}
-
 void fuzz_params_write(fuzz_rng_t *r, const hgdo_params_t *base, int32_t kind, hgdo_params_t *p)
 {
     *p = *base;
@@ -280,10 +248,11 @@ void fuzz_params_write(fuzz_rng_t *r, const hgdo_params_t *base, int32_t kind, h
     } else if (pick == 2u) {
         p->mixer = (int32_t)fuzz_below(r, 2u);
     } else {
-        const uint32_t n = (uint32_t)(sizeof fuzz_param_ranges / sizeof fuzz_param_ranges[0]);
-        const fuzz_param_range_t *range = &fuzz_param_ranges[fuzz_below(r, n)];
-        float *v = (float *)(void *)((unsigned char *)p + range->offset);
-        v[fuzz_below(r, range->count)] = fuzz_log_range(r, range->lo, range->hi);
+        /* a float field scaled by 1/30 .. 30 (log-uniform), or set to 0: the core's check
+           decides; most moves stay inside the documented ranges */
+        uint32_t n_floats = (uint32_t)(offsetof(hgdo_params_t, observer) / sizeof(float));
+        float *v = (float *)(void *)p + fuzz_below(r, n_floats);
+        *v = (fuzz_below(r, 8u) == 0u) ? 0.0f : *v * powf(30.0f, fuzz_range(r, -1.0f, 1.0f));
     }
 }
 

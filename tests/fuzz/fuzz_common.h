@@ -87,9 +87,9 @@ void fuzz_episode_start(fuzz_rng_t *r, fuzz_episode_t *e);
 void fuzz_episode_next(fuzz_rng_t *r, fuzz_episode_t *e, uint32_t tick, hgdo_measurement_t *m,
                        hgdo_setpoint_t *sp, fuzz_event_t *ev);
 
-/* A parameter write: valid moves a field inside its plausible range (or switches observer,
-   discretisation or mixer) starting from base; invalid puts random bits into a random
-   field (the result may happen to be valid: the caller asks hgdo_params_check). */
+/* A parameter write starting from base: "valid" scales a float field by 1/30 .. 30 or sets
+   it to 0, or switches observer, discretisation or mixer (mostly accepted); "invalid" puts
+   random bits into a random field (mostly rejected). The caller asks hgdo_params_check. */
 void fuzz_params_write(fuzz_rng_t *r, const hgdo_params_t *base, int32_t kind, hgdo_params_t *p);
 
 /* A random parameter set for the validation fuzz: a preset with 1-3 fields replaced by random

@@ -179,7 +179,9 @@ typedef struct {
 /**
  * What hgdo_step wrote. On ticks where a loop does not run, its fields keep their previous
  * values (the caller owns the struct and should zero it once before the first step); motor
- * commands are always valid, finite and in [0, 1].
+ * commands are always valid, finite and in [0, 1]. On a faulted tick (status != HGDO_OK)
+ * motor and the wrench (thrust_n, torque_nm, thrust_cmd_n, torque_cmd_nm) are written with
+ * the held or cut values (see hgdo_step); the other fields are then not meaningful.
  */
 typedef struct {
     float motor[4];               /**< normalised force per motor F_i/motor_thrust_max, M1..M4 */

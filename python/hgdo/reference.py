@@ -45,10 +45,11 @@ _MODE_NAMES = {"off": MODE_OFF, "position": MODE_POSITION, "attitude": MODE_ATTI
 FLAG = {
     "outer_ran": 1, "inner_ran": 2, "uz_floor": 4, "tilt_limit": 8, "thrust_limit": 16,
     "rp_desat": 32, "yaw_desat": 64, "thrust_desat": 128, "hold": 256, "cut": 512,
-    "dhat_clamp": 1024,
+    "dhat_clamp": 1024, "dead_zone": 2048,
 }
 F_OUTER, F_INNER, F_UZ_FLOOR, F_TILT, F_THRUST_LIMIT = 1, 2, 4, 8, 16
 F_RP_DESAT, F_YAW_DESAT, F_THRUST_DESAT, F_HOLD, F_CUT, F_DHAT_CLAMP = 32, 64, 128, 256, 512, 1024
+F_DEAD_ZONE = 2048
 
 # Input plausibility limits (contract decision 2a): larger magnitudes are rejected like NaN.
 LIMIT_POSITION_M = 1e4
@@ -129,6 +130,24 @@ class Observer:
         self.dhat = [0.0, 0.0, 0.0]
         self.x_prev = [0.0, 0.0, 0.0]
         self.initialised = False
+        self.resync_pending = False
+
+    def resync(self) -> None:
+        """After a gap in the samples (hgdo_observer_resync): the next sample only re-anchors
+        the observer at x, keeping the estimate."""
+        if self.initialised:
+            self.resync_pending = True
+
+    def _reanchor(self, x: Sequence[float]) -> None:
+        """The kind-specific internal state consistent with dhat at the sample x."""
+
+    def _take_resync(self, x: Sequence[float]) -> bool:
+        if not self.resync_pending:
+            return False
+        self._reanchor(x)
+        self.x_prev = [float(x[0]), float(x[1]), float(x[2])]
+        self.resync_pending = False
+        return True
 
     def update(self, x: Sequence[float], w: Sequence[float]) -> None:
         """Feed the rate state x (now) and the known model part w held over the interval.
@@ -136,6 +155,8 @@ class Observer:
         SPEC 3: dhat[k+1] = a dhat[k] + (1 - a) w[k] + c (x[k+1] - x[k]); the first sample is
         only stored (dhat stays 0).
         """
+        if self._take_resync(x):
+            return
         if self.initialised:
             a, b, c = self.coef
             d, xp = self.dhat, self.x_prev
@@ -157,7 +178,12 @@ class UdeObserver(Observer):
         super().reset()
         self.z = [0.0, 0.0, 0.0]
 
+    def _reanchor(self, x: Sequence[float]) -> None:
+        self.z = [x[i] - self.tau * self.dhat[i] for i in range(3)]
+
     def update(self, x: Sequence[float], w: Sequence[float]) -> None:
+        if self._take_resync(x):
+            return
         a, b, c = self.coef
         tau = self.tau
         if self.initialised:
@@ -187,7 +213,12 @@ class EsoObserver(Observer):
         self.x_hat = [0.0, 0.0, 0.0]
         self.d_rate = [0.0, 0.0, 0.0]
 
+    def _reanchor(self, x: Sequence[float]) -> None:
+        self.x_hat = [float(v) for v in x]
+
     def update(self, x: Sequence[float], w: Sequence[float]) -> None:
+        if self._take_resync(x):
+            return
         dt = self.dt
         l1, l2, l3 = self.gains
         if self.initialised:
@@ -391,14 +422,22 @@ def attitude_smc(cfg: "_Config", eta: Sequence[float], x4: Sequence[float],
 
 # ---- mixers, SPEC 5 (eq:motorMixing) ---------------------------------------------------------
 
+def _dead_zone(force: List[float], fmin: float) -> Tuple[List[float], int]:
+    """A motor asked for a force below fmin produces nothing (the firmware sends PWM 0 below
+    THRUST_MIN): its force becomes 0. Returns (forces produced, F_DEAD_ZONE if any motor was
+    below fmin, 0 counting, else 0)."""
+    return [0.0 if f < fmin else f for f in force], (F_DEAD_ZONE if min(force) < fmin else 0)
+
+
 def mix_x(thrust: float, torque: Sequence[float], arm: float, kappa: float,
-          fmax: float) -> Tuple[List[float], float, List[float], int]:
+          fmax: float, fmin: float = 0.0) -> Tuple[List[float], float, List[float], int]:
     """Crazyflie X mixer with prioritised desaturation (roll/pitch, then yaw, then collective).
 
     Motor order M1 front-right, M2 rear-right, M3 rear-left, M4 front-left; arm = a =
     ARM_LENGTH/sqrt(2). F_i = T/4 + rp_i + yaw_i with rp = [-A-B, -A+B, A+B, A-B],
     yaw = [-Y, +Y, -Y, +Y], A = tx/(4a), B = ty/(4a), Y = tz/(4 kappa).
-    Returns (normalised motors F_i/fmax, applied T, applied torque, *_DESAT flags).
+    Forces below fmin are then zeroed (dead zone) and the applied wrench is that of the
+    forces produced. Returns (normalised motors F_i/fmax, applied T, applied torque, flags).
     """
     flags = 0
     a_ = torque[0] / (4.0 * arm)
@@ -424,7 +463,8 @@ def mix_x(thrust: float, torque: Sequence[float], arm: float, kappa: float,
     collective = _clamp(per_motor, -min(mix), fmax - max(mix))
     if collective != per_motor:
         flags |= F_THRUST_DESAT
-    force = [_clamp(collective + m, 0.0, fmax) for m in mix]
+    force, dead = _dead_zone([_clamp(collective + m, 0.0, fmax) for m in mix], fmin)
+    flags |= dead
     f1, f2_, f3, f4 = force
     applied_thrust = f1 + f2_ + f3 + f4
     applied_torque = [arm * (-f1 - f2_ + f3 + f4), arm * (-f1 + f2_ + f3 - f4),
@@ -433,8 +473,9 @@ def mix_x(thrust: float, torque: Sequence[float], arm: float, kappa: float,
 
 
 def mix_plus(thrust: float, torque: Sequence[float], k_t: float, k_q: float, arm: float,
-             fmax: float) -> Tuple[List[float], float, List[float], int]:
-    """The paper's "+" mixer on rotor speeds squared, signs corrected (SPEC 5), clip only.
+             fmax: float, fmin: float = 0.0) -> Tuple[List[float], float, List[float], int]:
+    """The paper's "+" mixer on rotor speeds squared, signs corrected (SPEC 5), clip only,
+    then the dead zone below fmin as in :func:`mix_x`.
 
     Rotor 1 on +x, 2 on -y, 3 on -x, 4 on +y; l = arm (the paper's 92 mm); F_i = kT W_i^2.
     """
@@ -446,7 +487,8 @@ def mix_plus(thrust: float, torque: Sequence[float], k_t: float, k_q: float, arm
             base + tx / (2.0 * arm * k_t) - tz / (4.0 * k_q)]
     force = [k_t * w for w in w_sq]
     flags = F_THRUST_DESAT if any(f < 0.0 or f > fmax for f in force) else 0
-    force = [_clamp(f, 0.0, fmax) for f in force]
+    force, dead = _dead_zone([_clamp(f, 0.0, fmax) for f in force], fmin)
+    flags |= dead
     f1, f2_, f3, f4 = force
     applied_torque = [arm * (f4 - f2_), arm * (f3 - f1), (k_q / k_t) * (f1 - f2_ + f3 - f4)]
     return [f / fmax for f in force], f1 + f2_ + f3 + f4, applied_torque, flags
@@ -491,6 +533,7 @@ class _Config:
         self.arm = num("arm_length_m") / math.sqrt(2.0)
         self.kappa = num("thrust_to_torque_m")
         self.fmax = num("motor_thrust_max_n")
+        self.fmin = num("motor_thrust_min_n")
         self.thrust_min = num("thrust_min_n")
         self.thrust_max = num("thrust_max_n")
         self.k_t = num("plus_thrust_coeff")
@@ -607,14 +650,21 @@ class ReferenceController:
         self.applied_torque = [0.0, 0.0, 0.0]
         self.model_thrust = 0.0               # motor-model states
         self.model_torque = [0.0, 0.0, 0.0]
+        self.model_initialised = False        # starts at the first applied wrench
         self.accel_sum = [0.0, 0.0, 0.0]      # sum of b(eta) T_app/m since the last outer tick
         self.accel_count = 0
+
+    def _clear_held(self) -> None:
+        """The held output to zero: motors and wrench of the last valid inner tick."""
         self.last_motor = [0.0, 0.0, 0.0, 0.0]
-        self.fault_ticks = 0
+        self.held_wrench = {"thrust_n": 0.0, "torque_nm": [0.0, 0.0, 0.0], "thrust_cmd_n": 0.0,
+                            "torque_cmd_nm": [0.0, 0.0, 0.0]}
 
     def reset(self) -> None:
         """Start state, and a zeroed output (as hgdo.Controller.reset)."""
         self._reset_state()
+        self._clear_held()
+        self.fault_ticks = 0
         self.out = _zero_output()
 
     # -- one tick ----------------------------------------------------------------------------
@@ -662,7 +712,8 @@ class ReferenceController:
         pos, vel, eta, gyro = meas
         mode, sp_pos, sp_vel, sp_acc, sp_yaw, sp_eta, sp_thrust = sp
 
-        # (a) input check: nothing changes except the fault counter and the motor output
+        # (a) input check: hold the last valid motors and wrench (state untouched), then cut
+        # both and restart every integrating state
         if (mode < 0 or _bad(pos, LIMIT_POSITION_M) or _bad(vel, LIMIT_VELOCITY_MPS)
                 or _bad(eta, LIMIT_ANGLE_RAD) or _bad(gyro, LIMIT_GYRO_RADPS)
                 or _bad(sp_pos, LIMIT_POSITION_M) or _bad(sp_vel, LIMIT_VELOCITY_MPS)
@@ -672,15 +723,20 @@ class ReferenceController:
             if self.fault_ticks <= cfg.fault_hold_ticks:
                 out["event_flags"] = F_HOLD
             else:
-                self.last_motor = [0.0, 0.0, 0.0, 0.0]
+                self._reset_state()
+                self._clear_held()
                 out["event_flags"] = F_CUT
             out["motor"] = list(self.last_motor)
+            for name, value in self.held_wrench.items():
+                out[name] = list(value) if isinstance(value, list) else value
             out["status"] = STATUS_ERR_INPUT
             return
 
         # (b) null setpoint: zero thrust, full reset
         if mode == MODE_OFF:
             self._reset_state()
+            self._clear_held()
+            self.fault_ticks = 0
             out["motor"] = [0.0, 0.0, 0.0, 0.0]
             out["thrust_n"] = 0.0
             out["thrust_cmd_n"] = 0.0
@@ -690,6 +746,10 @@ class ReferenceController:
             out["event_flags"] = F_CUT
             return
 
+        if self.fault_ticks > 0:
+            # valid input after a hold: the observers re-anchor at their next sample
+            self.obs1.resync()
+            self.obs2.resync()
         flags = 0
         outer_due = tick % cfg.ticks_per_outer == 0
         inner_due = tick % cfg.ticks_per_inner == 0
@@ -769,13 +829,18 @@ class ReferenceController:
         s2, torque_cmd = attitude_smc(cfg, eta, x4, ref, ref_dot, ref_ddot, dhat_law)
         if cfg.mixer_plus:
             motor, thrust_app, torque_app, mix_flags = mix_plus(
-                self.thrust_cmd, torque_cmd, cfg.k_t, cfg.k_q, cfg.plus_arm, cfg.fmax)
+                self.thrust_cmd, torque_cmd, cfg.k_t, cfg.k_q, cfg.plus_arm, cfg.fmax, cfg.fmin)
         else:
             motor, thrust_app, torque_app, mix_flags = mix_x(
-                self.thrust_cmd, torque_cmd, cfg.arm, cfg.kappa, cfg.fmax)
+                self.thrust_cmd, torque_cmd, cfg.arm, cfg.kappa, cfg.fmax, cfg.fmin)
         flags |= mix_flags
 
-        # motor model seen by the observers (SPEC 3): interval mean, then the end state
+        # motor model seen by the observers (SPEC 3): interval mean, then the end state; it
+        # starts at the first applied wrench (the motors produce it: no start-up dip)
+        if not self.model_initialised:
+            self.model_thrust = thrust_app
+            self.model_torque = list(torque_app)
+            self.model_initialised = True
         lag_end, lag_mean = cfg.lag_end, cfg.lag_mean
         self.applied_thrust = thrust_app + (self.model_thrust - thrust_app) * lag_mean
         self.model_thrust = thrust_app + (self.model_thrust - thrust_app) * lag_end
@@ -790,6 +855,8 @@ class ReferenceController:
         self.accel_count += 1
 
         self.last_motor = list(motor)
+        self.held_wrench = {"thrust_n": thrust_app, "torque_nm": list(torque_app),
+                            "thrust_cmd_n": self.thrust_cmd, "torque_cmd_nm": list(torque_cmd)}
         out["motor"] = list(motor)
         out["thrust_n"] = thrust_app
         out["torque_nm"] = list(torque_app)

@@ -5,31 +5,9 @@
 #include <string.h>
 
 #include "check.h"
+#include "fixtures.h"
 #include "hgdo.h"
 
-static hgdo_params_t preset(int32_t which)
-{
-    hgdo_params_t p;
-    hgdo_params_preset(&p, which);
-    return p;
-}
-
-static hgdo_measurement_t level_at(float z)
-{
-    hgdo_measurement_t m;
-    memset(&m, 0, sizeof m);
-    m.position_m[2] = z;
-    return m;
-}
-
-static hgdo_setpoint_t hover_at(float z)
-{
-    hgdo_setpoint_t sp;
-    memset(&sp, 0, sizeof sp);
-    sp.mode = HGDO_MODE_POSITION;
-    sp.position_m[2] = z;
-    return sp;
-}
 
 static void presets_are_valid(void)
 {
@@ -229,10 +207,14 @@ static void bad_input_never_reaches_the_motors(void)
                         float expected = (tick <= 43u) ? held[i] : 0.0f;
                         CHECK(out.motor[i] == expected);
                     }
+                    if (tick == 43u) {
+                        /* the observers are untouched by rejected ticks during the hold */
+                        CHECK(memcmp(&obs1, &c.obs1, sizeof obs1) == 0);
+                        CHECK(memcmp(&obs2, &c.obs2, sizeof obs2) == 0);
+                    }
                 }
-                /* the observers are untouched by rejected ticks */
-                CHECK(memcmp(&obs1, &c.obs1, sizeof obs1) == 0);
-                CHECK(memcmp(&obs2, &c.obs2, sizeof obs2) == 0);
+                /* and restarted by the cut (test_safety.c checks the whole state) */
+                CHECK(c.obs1.initialised == 0 && c.obs2.initialised == 0);
             }
         }
     }

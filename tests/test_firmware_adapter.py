@@ -12,6 +12,10 @@ from hgdo.plant import PlantParams
 lib, ffi = fwm.lib, fwm.ffi
 
 
+AIRFRAME_FIELDS = ("arm_length_m", "thrust_to_torque_m", "motor_thrust_max_n", "thrust_max_n",
+                   "mass_kg")
+
+
 @pytest.fixture
 def fw():
     return fwm.FirmwareController("crazyflie")
@@ -87,8 +91,10 @@ def test_adapter_matches_the_core_in_lockstep():
     flight = sim.fly(None, pp, 4.0, sim.lemniscate, force_fn=sim.sinusoidal_force(pp.mass),
                      state_rate_hz=100, noise=sim.SensorNoise.crazyflie(), seed=3,
                      record_inputs=True, driver=sim.FirmwareDriver("crazyflie"))
-    core = Controller(Params.preset("crazyflie")).run_batch(flight.measurements,
-                                                             flight.setpoints, 1)
+    applied = lib.hgdo_adapter_params()  # the crazyflie preset on the firmware's airframe
+    params = Params.preset("crazyflie").replace(
+        **{name: float(getattr(applied, name)) for name in AIRFRAME_FIELDS})
+    core = Controller(params).run_batch(flight.measurements, flight.setpoints, 1)
     np.testing.assert_array_equal(core["motor"], flight.motor.astype(np.float32))
     np.testing.assert_array_equal(core["dhat1_mps2"], flight.dhat1.astype(np.float32))
     # and the conversions are the SI values to float32 rounding (angles via the quaternion)

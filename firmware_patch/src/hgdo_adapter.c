@@ -11,7 +11,9 @@
  * so the Python harness can run controllerOutOfTree tick by tick as stabilizer.c does.
  */
 #include <math.h>
+#include <stdatomic.h>
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -71,6 +73,40 @@ void appMain(void)
 }
 #endif
 
+/* ---- airframe: the firmware's own macros (they follow Kconfig) ---------------------------- */
+/* On the vehicle this is the firmware's platform_defaults.h; the host build and the CMake
+   Cortex-M4 check use the project's mirror in firmware_patch/host/include/. */
+#include "platform_defaults.h"
+
+#ifndef CONFIG_ENABLE_THRUST_BAT_COMPENSATED
+#error "hgdo needs CONFIG_ENABLE_THRUST_BAT_COMPENSATED=y: without it a normalised force is raw PWM, not F / THRUST_MAX"
+#endif
+
+/* Read-only params hgdo.armLength, thrustMax, thrustMin, thrust2Torque, cfMass. */
+static const float airframe_arm_length_m = ARM_LENGTH;
+static const float airframe_thrust_max_n = THRUST_MAX;
+static const float airframe_thrust_min_n = THRUST_MIN;
+static const float airframe_thrust_to_torque_m = THRUST2TORQUE;
+static const float airframe_mass_kg = CF_MASS;
+
+/* A preset of the core on this airframe: the vehicle's constants replace the preset's; the
+   crazyflie preset also takes the firmware's mass (the paper preset keeps the paper's). */
+static int32_t preset_on_airframe(hgdo_params_t *p, int32_t preset)
+{
+    int32_t status = hgdo_params_preset(p, preset);
+    if (status != HGDO_OK) {
+        return status;
+    }
+    p->arm_length_m = airframe_arm_length_m;
+    p->thrust_to_torque_m = airframe_thrust_to_torque_m;
+    p->motor_thrust_max_n = airframe_thrust_max_n;
+    p->thrust_max_n = 4.0f * airframe_thrust_max_n;
+    if (preset == HGDO_PRESET_CRAZYFLIE) {
+        p->mass_kg = airframe_mass_kg;
+    }
+    return HGDO_OK;
+}
+
 /* ---- tunables (param group "hgdo") -------------------------------------------------------- */
 typedef struct {
     uint8_t preset;        /* 0 paper, 1 crazyflie: writing it reloads every tunable */
@@ -89,42 +125,66 @@ typedef struct {
 } adapter_tunables_t;
 
 /* ---- logged values (log group "hgdo") ----------------------------------------------------- */
+#define CYCLE_WINDOW_CALLS 1000u /* cycMean: 1 s of 1 kHz steps */
+
 typedef struct {
     float dhat1[3], dhat2[3], s1[3], s2[3];
     float thrust, torque[3];
+    float cycles_mean;
     int8_t status;
     uint8_t setpoint_kind;
     uint16_t flags;
     uint32_t bad_input_ticks, rejected_params, unsupported_ticks;
     uint32_t cycles_last, cycles_max;
-    float cycles_mean;
 } adapter_logs_t;
+
+/* Parameters from the param task to the stabilizer task: a sequence lock. The writer (the
+   param callback, after the param task finished copying the value) makes seq odd, copies,
+   makes it even; the reader applies a copy only if seq was even and unchanged across it. */
+typedef struct {
+    volatile uint32_t seq;
+    hgdo_params_t params;
+    uint8_t out_mode;
+} published_params_t;
+
+/* The param task's side: the last accepted set (base of the next write, and what a rejected
+   write restores). Only the param task writes it (and the first init, before any write). */
+typedef struct {
+    hgdo_params_t params;
+    adapter_tunables_t tunables;
+    uint32_t rejected;
+} param_side_t;
 
 typedef struct {
     hgdo_controller_t ctrl;
     hgdo_params_t params;           /* applied */
-    hgdo_measurement_t meas;
+    hgdo_measurement_t meas;        /* last accepted input (bad ticks never land here) */
     hgdo_setpoint_t sp;
     hgdo_output_t out;
-    uint8_t preset_loaded;
+    uint8_t out_mode;               /* applied */
     bool params_loaded;
-    volatile bool params_dirty;     /* set by the param task, consumed by the stabilizer task */
-    volatile bool preset_dirty;     /* hgdo.preset was written: reload every tunable */
+    volatile bool flying;           /* last setpoint not off: read by the param task */
     bool yaw_target_valid;
     float yaw_target_rad;
     int32_t setpoint_kind;
-    uint32_t cycles_count;
+    uint32_t applied_seq;
+    uint32_t rejected_at_init;      /* param_side.rejected when the counters restarted */
+    uint32_t apply_rejected;        /* published sets the core refused (the check passed) */
+    uint32_t cycle_window_sum;
+    uint32_t cycle_window_calls;
 } adapter_t;
 
-/* Tunables start "unset" (NaN, 0xFF): values the firmware loads from persistent storage
-   before the first init are kept, the rest come from the default preset. */
-#define UNSET_U8 0xFFu
-static adapter_t adapter;
+/* The crazyflie preset's values: the firmware reports a parameter's default from the .data
+   image, so these are what cflib reads as defaults (test_adapter_safety checks them against
+   hgdo_params_preset). Stored values overwrite them before the first init. */
 static adapter_tunables_t tunables = {
-    UNSET_U8, UNSET_U8, UNSET_U8, UNSET_U8, NAN, NAN,
-    {NAN, NAN, NAN}, {NAN, NAN, NAN}, {NAN, NAN, NAN}, NAN,
-    {NAN, NAN, NAN}, {NAN, NAN, NAN}, {NAN, NAN, NAN}, NAN,
-    NAN, NAN, NAN, NAN, NAN, NAN};
+    HGDO_PRESET_CRAZYFLIE, HGDO_OBSERVER_HGDO, HGDO_OUT_FORCE, 0u, 0.06f, 0.01f,
+    {2.0f, 2.0f, 2.5f}, {0.4f, 0.4f, 0.4f}, {1.2f, 1.2f, 2.2f}, 0.5f,
+    {4.0f, 4.0f, 4.0f}, {3.0f, 3.0f, 2.0f}, {5.0f, 5.0f, 3.0f}, 1.0f,
+    40.0f, CF_MASS, 0.05f, 30.0f, 0.5f * 9.81f, 200.0f};
+static adapter_t adapter;
+static published_params_t published;
+static param_side_t param_side;
 static adapter_logs_t logs;
 
 static void copy3(float dst[3], const float src[3])
@@ -134,10 +194,12 @@ static void copy3(float dst[3], const float src[3])
     dst[2] = src[2];
 }
 
-static void tunables_from_params(adapter_tunables_t *t, const hgdo_params_t *p, uint8_t preset)
+static void tunables_from_params(adapter_tunables_t *t, const hgdo_params_t *p, uint8_t preset,
+                                 uint8_t out_mode)
 {
     t->preset = preset;
     t->observer = (uint8_t)p->observer;
+    t->out_mode = out_mode;
     t->pos_500hz = (p->outer_rate_hz == p->inner_rate_hz) ? 1u : 0u;
     t->eps1 = p->eps1;
     t->eps2 = p->eps2;
@@ -157,80 +219,146 @@ static void tunables_from_params(adapter_tunables_t *t, const hgdo_params_t *p, 
     t->dhat2_max = p->dhat2_limit_radps2;
 }
 
-static void params_from_tunables(hgdo_params_t *p)
+static void params_from_tunables(hgdo_params_t *p, const adapter_tunables_t *t)
 {
-    p->observer = tunables.observer; /* HGDO_OBSERVER_*, validated by the core */
-    p->outer_rate_hz = tunables.pos_500hz ? p->inner_rate_hz : POSITION_RATE;
-    p->eps1 = tunables.eps1;
-    p->eps2 = tunables.eps2;
-    copy3(p->lambda1, tunables.lambda1);
-    copy3(p->k1, tunables.k1);
-    copy3(p->gain_l1, tunables.gain_l1);
-    copy3(p->lambda2, tunables.lambda2);
-    copy3(p->k2, tunables.k2);
-    copy3(p->gain_l2, tunables.gain_l2);
+    p->observer = t->observer; /* HGDO_OBSERVER_*, validated by the core */
+    p->outer_rate_hz = t->pos_500hz ? p->inner_rate_hz : POSITION_RATE;
+    p->eps1 = t->eps1;
+    p->eps2 = t->eps2;
+    copy3(p->lambda1, t->lambda1);
+    copy3(p->k1, t->k1);
+    copy3(p->gain_l1, t->gain_l1);
+    copy3(p->lambda2, t->lambda2);
+    copy3(p->k2, t->k2);
+    copy3(p->gain_l2, t->gain_l2);
     for (int i = 0; i < 3; i++) {
-        p->mu1[i] = tunables.mu1;
-        p->mu2[i] = tunables.mu2;
+        p->mu1[i] = t->mu1;
+        p->mu2[i] = t->mu2;
     }
-    p->ref_wn_radps = tunables.ref_wn;
-    p->mass_kg = tunables.mass;
-    p->motor_tau_s = tunables.motor_tau;
-    p->tilt_max_rad = tunables.tilt_max_deg * DEG_TO_RAD;
-    p->dhat1_limit_mps2 = tunables.dhat1_max;
-    p->dhat2_limit_radps2 = tunables.dhat2_max;
+    p->ref_wn_radps = t->ref_wn;
+    p->mass_kg = t->mass;
+    p->motor_tau_s = t->motor_tau;
+    p->tilt_max_rad = t->tilt_max_deg * DEG_TO_RAD;
+    p->dhat1_limit_mps2 = t->dhat1_max;
+    p->dhat2_limit_radps2 = t->dhat2_max;
 }
 
-/* Param task: only raise a flag; the stabilizer task applies it at its next step. */
+/* Changes that restart the loops' structure: accepted only with the setpoint off. */
+static bool structural_change(const hgdo_params_t *a, const hgdo_params_t *b)
+{
+    return a->observer != b->observer || a->outer_rate_hz != b->outer_rate_hz ||
+           a->inner_rate_hz != b->inner_rate_hz || a->discretisation != b->discretisation ||
+           a->mixer != b->mixer || a->tick_rate_hz != b->tick_rate_hz;
+}
+
+static void publish(const hgdo_params_t *p, uint8_t out_mode)
+{
+    published.seq++; /* odd: being written */
+    atomic_signal_fence(memory_order_seq_cst);
+    published.params = *p;
+    published.out_mode = out_mode;
+    atomic_signal_fence(memory_order_seq_cst);
+    published.seq++; /* even: complete */
+}
+
+/* Param task, after a write finished: build the full set from the tunables, validate it and
+   publish it, or put every tunable back to the last accepted set (cflib then reads what
+   flies) and count the rejection (hgdo.nRejPar). The stabilizer task never reads the
+   tunables, so it can never see a value the param task is half way through copying. */
+static void accept_or_restore(const hgdo_params_t *next, uint8_t preset_loaded)
+{
+    const adapter_tunables_t *t = &tunables;
+    bool ok = t->out_mode <= HGDO_OUT_FORCE_TORQUE && t->pos_500hz <= 1u &&
+              hgdo_params_check(next, 0, 0u) == HGDO_OK;
+    if (ok && adapter.flying && structural_change(next, &param_side.params)) {
+        ok = false; /* README: preset, observer and pos500 only with the setpoint off */
+    }
+    if (!ok) {
+        tunables = param_side.tunables;
+        param_side.rejected++;
+        return;
+    }
+    param_side.params = *next;
+    tunables_from_params(&param_side.tunables, next, preset_loaded, t->out_mode);
+    tunables = param_side.tunables; /* reads back as applied (float32 of the degrees etc.) */
+    publish(next, t->out_mode);
+}
+
 static void on_param_write(void)
 {
-    adapter.params_dirty = true;
+    hgdo_params_t next = param_side.params;
+    params_from_tunables(&next, &tunables);
+    accept_or_restore(&next, param_side.tunables.preset);
 }
 
 static void on_preset_write(void)
 {
-    adapter.preset_dirty = true;
-    adapter.params_dirty = true;
+    hgdo_params_t next;
+    /* a preset replaces every gain at once: only with the setpoint off */
+    if (adapter.flying || preset_on_airframe(&next, tunables.preset) != HGDO_OK) {
+        tunables = param_side.tunables;
+        param_side.rejected++;
+        return;
+    }
+    uint8_t preset = tunables.preset;
+    uint8_t out_mode = tunables.out_mode;
+    tunables_from_params(&tunables, &next, preset, out_mode);
+    accept_or_restore(&next, preset);
 }
 
-/* Stabilizer task, start of a step: validate the written tunables and apply them, or reject
-   them and put the previous values back (counted in hgdo.nRejPar). */
-static void apply_pending_params(void)
+/* Stabilizer task, start of a step: apply a newly published set if it was read whole. A
+   structural change that raced a take-off waits for the setpoint to be off. */
+static void apply_published_params(void)
 {
-    adapter.params_dirty = false;
-    hgdo_params_t next = adapter.params;
-    uint8_t preset = adapter.preset_loaded;
-    if (adapter.preset_dirty) {
-        adapter.preset_dirty = false;
-        if (hgdo_params_preset(&next, tunables.preset) == HGDO_OK) {
-            preset = tunables.preset;
-        } else {
-            next.eps1 = -1.0f; /* unknown preset: force the rejection below */
-        }
-    } else {
-        params_from_tunables(&next);
+    uint32_t seq = published.seq;
+    if (seq == adapter.applied_seq || (seq & 1u) != 0u) {
+        return;
     }
-    if (tunables.out_mode > HGDO_OUT_FORCE_TORQUE) {
-        tunables.out_mode = HGDO_OUT_FORCE;
-        logs.rejected_params++;
+    atomic_signal_fence(memory_order_seq_cst);
+    hgdo_params_t next = published.params;
+    uint8_t out_mode = published.out_mode;
+    atomic_signal_fence(memory_order_seq_cst);
+    if (published.seq != seq) {
+        return; /* written meanwhile: the next step reads it again */
     }
+    if (adapter.flying && structural_change(&next, &adapter.params)) {
+        return;
+    }
+    adapter.applied_seq = seq;
     if (hgdo_set_params(&adapter.ctrl, &next) == HGDO_OK) {
         adapter.params = next;
-        adapter.preset_loaded = preset;
+        adapter.out_mode = out_mode;
     } else {
-        logs.rejected_params++;
+        adapter.apply_rejected++;
     }
-    uint8_t out_mode = tunables.out_mode;
-    tunables_from_params(&tunables, &adapter.params, adapter.preset_loaded);
-    tunables.out_mode = out_mode;
 }
 
 /* ---- conversions -------------------------------------------------------------------------- */
 
-/* ZYX Euler angles from the firmware's body-to-world quaternion (stored x, y, z, w). */
+/* A quaternion is accepted when finite with | |q|^2 - 1 | <= 0.02 (|q| within 1 % of 1): the
+   estimators renormalise every update, so anything further off is corrupt, not rounding. */
+#define QUATERNION_NORM_SQ_TOLERANCE 0.02f
+/* |yaw rate| above this (10 turns/s) is corrupt input: no pilot or planner commands it */
+#define YAW_RATE_LIMIT_DEGPS 3600.0f
+
+static bool finite_abs_below(float v, float limit)
+{
+    return v >= -limit && v <= limit; /* false for NaN */
+}
+
+static bool quaternion_valid(const quaternion_t *q)
+{
+    float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w; /* Inf/NaN stay so */
+    return finite_abs_below(q->x, 2.0f) && finite_abs_below(q->y, 2.0f) &&
+           finite_abs_below(q->z, 2.0f) && finite_abs_below(q->w, 2.0f) &&
+           finite_abs_below(n - 1.0f, QUATERNION_NORM_SQ_TOLERANCE);
+}
+
+/* ZYX Euler angles from a valid body-to-world quaternion (stored x, y, z, w), normalised. */
 static void euler_from_quaternion(const quaternion_t *q, float eta[3])
 {
-    float x = q->x, y = q->y, z = q->z, w = q->w;
+    float inv = 1.0f / sqrtf(q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w);
+    float x = q->x * inv, y = q->y * inv, z = q->z * inv, w = q->w * inv;
     float sin_pitch = 2.0f * (w * y - z * x);
     sin_pitch = (sin_pitch > 1.0f) ? 1.0f : ((sin_pitch < -1.0f) ? -1.0f : sin_pitch);
     eta[0] = atan2f(2.0f * (w * x + y * z), 1.0f - 2.0f * (x * x + y * y));
@@ -238,7 +366,8 @@ static void euler_from_quaternion(const quaternion_t *q, float eta[3])
     eta[2] = atan2f(2.0f * (w * z + x * y), 1.0f - 2.0f * (y * y + z * z));
 }
 
-static void measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
+/* False if the quaternion is bad (the rest is range-checked by the core). */
+static bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
                                       hgdo_measurement_t *m)
 {
     m->position_m[0] = state->position.x;
@@ -247,33 +376,50 @@ static void measurement_from_firmware(const state_t *state, const sensorData_t *
     m->velocity_mps[0] = state->velocity.x;
     m->velocity_mps[1] = state->velocity.y;
     m->velocity_mps[2] = state->velocity.z;
-    /* the quaternion, not state->attitude: no legacy pitch sign, full precision */
-    euler_from_quaternion(&state->attitudeQuaternion, m->eta_rad);
     m->gyro_radps[0] = sensors->gyro.x * DEG_TO_RAD;
     m->gyro_radps[1] = sensors->gyro.y * DEG_TO_RAD;
     m->gyro_radps[2] = sensors->gyro.z * DEG_TO_RAD;
+    /* the quaternion, not state->attitude: no legacy pitch sign, full precision */
+    if (!quaternion_valid(&state->attitudeQuaternion)) {
+        m->eta_rad[0] = m->eta_rad[1] = m->eta_rad[2] = 0.0f;
+        return false;
+    }
+    euler_from_quaternion(&state->attitudeQuaternion, m->eta_rad);
+    return true;
 }
 
-/* Yaw target from the setpoint: absolute, integrated rate, or held. */
-static float yaw_target(const setpoint_t *setpoint, const hgdo_measurement_t *m, float dt_s)
+/* Candidate yaw target from the setpoint: absolute, integrated rate, the full-state
+   quaternion's yaw, or held. Adapter state changes only after the core accepted the tick. */
+static bool yaw_target(const setpoint_t *s, const hgdo_measurement_t *m, float dt_s,
+                       float *yaw)
 {
-    if (!adapter.yaw_target_valid) {
-        adapter.yaw_target_rad = m->eta_rad[2];
-        adapter.yaw_target_valid = true;
-    }
-    if (setpoint->mode.yaw == modeAbs) {
-        adapter.yaw_target_rad = setpoint->attitude.yaw * DEG_TO_RAD;
-    } else if (setpoint->mode.yaw == modeVelocity) {
-        float next = adapter.yaw_target_rad + setpoint->attitudeRate.yaw * DEG_TO_RAD * dt_s;
-        /* keep it bounded: wrap to [-pi, pi] (the core wraps the yaw error itself) */
-        if (next > 3.14159265f) {
-            next -= 6.28318531f;
-        } else if (next < -3.14159265f) {
-            next += 6.28318531f;
+    float target = adapter.yaw_target_valid ? adapter.yaw_target_rad : m->eta_rad[2];
+    if (s->mode.quat == modeAbs) {
+        float eta[3];
+        euler_from_quaternion(&s->attitudeQuaternion, eta); /* validated by the caller */
+        target = eta[2];
+    } else if (s->mode.yaw == modeAbs) {
+        target = s->attitude.yaw * DEG_TO_RAD;
+    } else if (s->mode.yaw == modeVelocity) {
+        if (!finite_abs_below(s->attitudeRate.yaw, YAW_RATE_LIMIT_DEGPS)) {
+            return false;
         }
-        adapter.yaw_target_rad = next;
+        /* at most 0.063 rad per step: one wrap keeps it in [-pi, pi] */
+        target += s->attitudeRate.yaw * DEG_TO_RAD * dt_s;
+        if (target > 3.14159265f) {
+            target -= 6.28318531f;
+        } else if (target < -3.14159265f) {
+            target += 6.28318531f;
+        }
     }
-    return adapter.yaw_target_rad;
+    *yaw = target;
+    return true;
+}
+
+static bool full_state(const setpoint_mode_t *md)
+{
+    return md->x == modeAbs && md->y == modeAbs && md->z == modeAbs && md->quat == modeAbs &&
+           md->roll == modeDisable && md->pitch == modeDisable;
 }
 
 static int32_t classify(const setpoint_t *s)
@@ -287,7 +433,7 @@ static int32_t classify(const setpoint_t *s)
     bool attitude_abs = (md->roll == modeAbs && md->pitch == modeAbs) || md->quat == modeAbs;
     bool no_attitude = md->roll == modeDisable && md->pitch == modeDisable &&
                        md->quat == modeDisable;
-    if (md->z != modeDisable && no_attitude) {
+    if ((md->z != modeDisable && no_attitude) || full_state(md)) {
         return HGDO_SP_POSITION;
     }
     if (md->z == modeDisable && attitude_abs) {
@@ -298,8 +444,8 @@ static int32_t classify(const setpoint_t *s)
 
 /*
  * Position setpoint per axis: modeAbs tracks position with the velocity/acceleration
- * feed-forward the high-level commander sends; modeVelocity (or modeDisable on x/y) tracks
- * velocity only (the position target follows the vehicle, so e = 0).
+ * feed-forward the high-level commander (and a full-state setpoint) sends; modeVelocity (or
+ * modeDisable on x/y) tracks velocity only (the position target follows the vehicle, so e = 0).
  */
 static void position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m,
                               hgdo_setpoint_t *sp)
@@ -341,37 +487,42 @@ static void attitude_setpoint(const setpoint_t *s, bool level, float yaw, hgdo_s
         sp->eta_rad[0] = s->attitude.roll * DEG_TO_RAD;
         sp->eta_rad[1] = -s->attitude.pitch * DEG_TO_RAD; /* legacy sign: + is nose up */
     }
-    if (s->mode.quat != modeAbs || level) {
-        sp->eta_rad[2] = yaw;
-    }
+    sp->eta_rad[2] = yaw;
     /* legacy 0..65535 thrust scale: full scale is all four motors at THRUST_MAX */
-    float thrust = s->thrust / LEGACY_THRUST_FULL_SCALE * 4.0f * adapter.params.motor_thrust_max_n;
-    sp->thrust_n = thrust;
+    sp->thrust_n = s->thrust / LEGACY_THRUST_FULL_SCALE * 4.0f * adapter.params.motor_thrust_max_n;
 }
 
-static void setpoint_from_firmware(const setpoint_t *s, const hgdo_measurement_t *m,
-                                   hgdo_setpoint_t *sp)
+/* A mode value the core rejects: the adapter's own checks hand bad input to the core's
+   hold/cut path this way. */
+#define CORE_MODE_BAD_INPUT (-1)
+
+/* Convert the setpoint; returns the kind, and *yaw the candidate yaw target. */
+static int32_t setpoint_from_firmware(const setpoint_t *s, const hgdo_measurement_t *m,
+                                      bool input_ok, hgdo_setpoint_t *sp, float *yaw)
 {
     memset(sp, 0, sizeof *sp);
     float dt_tick = 1.0f / (float)adapter.params.tick_rate_hz;
     int32_t kind = classify(s);
-    adapter.setpoint_kind = kind;
+    *yaw = 0.0f;
     if (kind == HGDO_SP_OFF) {
-        sp->mode = HGDO_MODE_OFF;
-        adapter.yaw_target_valid = false;
-        return;
+        sp->mode = input_ok ? HGDO_MODE_OFF : CORE_MODE_BAD_INPUT;
+        return kind;
     }
-    float yaw = yaw_target(s, m, dt_tick);
+    if (!input_ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
+        !yaw_target(s, m, dt_tick, yaw)) {
+        sp->mode = CORE_MODE_BAD_INPUT;
+        *yaw = 0.0f;
+        return kind;
+    }
     if (kind == HGDO_SP_POSITION) {
         position_setpoint(s, m, sp);
-        sp->yaw_rad = yaw;
+        sp->yaw_rad = *yaw;
     } else if (kind == HGDO_SP_ATTITUDE) {
-        attitude_setpoint(s, false, yaw, sp);
+        attitude_setpoint(s, false, *yaw, sp);
     } else {
         /* Unsupported combination (e.g. rate mode on roll/pitch, or height hold with manual
            roll/pitch): fly it safely and count it. With a height reference, hold height and
            stop horizontally; without, fly level on the given thrust. */
-        logs.unsupported_ticks++;
         if (s->mode.z != modeDisable) {
             setpoint_t hold = *s;
             hold.mode.x = modeVelocity;
@@ -380,113 +531,134 @@ static void setpoint_from_firmware(const setpoint_t *s, const hgdo_measurement_t
             hold.velocity.y = 0.0f;
             hold.velocity_body = false;
             position_setpoint(&hold, m, sp);
-            sp->yaw_rad = yaw;
+            sp->yaw_rad = *yaw;
         } else {
-            attitude_setpoint(s, true, yaw, sp);
+            attitude_setpoint(s, true, *yaw, sp);
         }
     }
+    return kind;
+}
+
+static bool wrench_finite(const hgdo_output_t *o)
+{
+    /* the applied wrench of a mixer on clamped motor forces: far inside these bounds */
+    return finite_abs_below(o->thrust_n, 1.0e3f) && finite_abs_below(o->torque_nm[0], 1.0e3f) &&
+           finite_abs_below(o->torque_nm[1], 1.0e3f) && finite_abs_below(o->torque_nm[2], 1.0e3f);
 }
 
 static void write_control(control_t *control)
 {
-    if (tunables.out_mode == HGDO_OUT_FORCE_TORQUE) {
+    const hgdo_output_t *o = &adapter.out;
+    if (adapter.out_mode == HGDO_OUT_FORCE_TORQUE) {
         /* the wrench our mixer applied: the firmware's identical X allocation then gives the
-           same motor forces, and the observer knows what was applied */
+           same motor forces. It follows the core's schedule: held while the core holds, zero
+           once it cuts (and never a non-finite value). */
+        bool cut = (o->event_flags & HGDO_FLAG_CUT) != 0u || !wrench_finite(o);
         control->controlMode = controlModeForceTorque;
-        control->thrustSi = adapter.out.thrust_n;
-        control->torqueX = adapter.out.torque_nm[0];
-        control->torqueY = adapter.out.torque_nm[1];
-        control->torqueZ = adapter.out.torque_nm[2];
+        control->thrustSi = cut ? 0.0f : o->thrust_n;
+        control->torqueX = cut ? 0.0f : o->torque_nm[0];
+        control->torqueY = cut ? 0.0f : o->torque_nm[1];
+        control->torqueZ = cut ? 0.0f : o->torque_nm[2];
     } else {
         control->controlMode = controlModeForce;
         for (int i = 0; i < 4; i++) {
-            control->normalizedForces[i] = adapter.out.motor[i];
+            control->normalizedForces[i] = o->motor[i];
         }
     }
 }
 
-static void update_logs(uint32_t cycles)
+static void update_logs(const control_t *control, uint32_t cycles)
 {
     const hgdo_output_t *o = &adapter.out;
     copy3(logs.dhat1, o->dhat1_mps2);
     copy3(logs.dhat2, o->dhat2_radps2);
     copy3(logs.s1, o->s1);
     copy3(logs.s2, o->s2);
-    logs.thrust = o->thrust_n;
-    copy3(logs.torque, o->torque_nm);
+    if (control->controlMode == controlModeForceTorque) {
+        logs.thrust = control->thrustSi; /* what was sent */
+        copy3(logs.torque, control->torque);
+    } else {
+        logs.thrust = o->thrust_n;
+        copy3(logs.torque, o->torque_nm);
+    }
     logs.status = (int8_t)o->status;
     logs.flags = (uint16_t)o->event_flags;
     logs.setpoint_kind = (uint8_t)adapter.setpoint_kind;
     if (o->status != HGDO_OK) {
         logs.bad_input_ticks++;
     }
+    logs.rejected_params = param_side.rejected - adapter.rejected_at_init + adapter.apply_rejected;
     logs.cycles_last = cycles;
     if (cycles > logs.cycles_max) {
         logs.cycles_max = cycles;
     }
-    /* running mean over every tick since init (the 1 kHz average), without a 64-bit sum */
-    adapter.cycles_count++;
-    logs.cycles_mean += ((float)cycles - logs.cycles_mean) / (float)adapter.cycles_count;
-}
-
-static void keep_or_default(float *value, float preset_value)
-{
-    if (isnan(*value)) {
-        *value = preset_value;
+    /* mean over each complete window of 1000 calls, from an exact integer sum (saturating:
+       1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below 2^32) */
+    uint32_t room = 0xFFFFFFFFu - adapter.cycle_window_sum;
+    adapter.cycle_window_sum += (cycles < room) ? cycles : room;
+    adapter.cycle_window_calls++;
+    if (adapter.cycle_window_calls == CYCLE_WINDOW_CALLS) {
+        logs.cycles_mean = (float)adapter.cycle_window_sum / (float)CYCLE_WINDOW_CALLS;
+        adapter.cycle_window_sum = 0u;
+        adapter.cycle_window_calls = 0u;
     }
 }
 
-static void keep_or_default3(float value[3], const float preset_value[3])
+static bool tunables_equal(const adapter_tunables_t *a, const adapter_tunables_t *b)
 {
-    for (int i = 0; i < 3; i++) {
-        keep_or_default(&value[i], preset_value[i]);
-    }
+    return memcmp(a, b, sizeof *a) == 0;
 }
 
-/* First init after boot: the preset (stored or default), then any stored tunables over it;
-   an invalid stored combination falls back to the preset alone (counted as a rejection). */
+/* First init after boot. The tunables hold the crazyflie preset (their static initialiser)
+   with any stored values over them (paramInit runs before the first init). A stored preset
+   other than crazyflie supplies every tunable that still holds its crazyflie value; the set
+   is then validated as a whole, and the preset alone is used if it fails. */
 static void load_initial_params(void)
 {
-    uint8_t preset = (tunables.preset == UNSET_U8) ? HGDO_PRESET_CRAZYFLIE : tunables.preset;
-    if (hgdo_params_preset(&adapter.params, preset) != HGDO_OK) {
-        preset = HGDO_PRESET_CRAZYFLIE;
-        hgdo_params_preset(&adapter.params, preset);
-        logs.rejected_params++;
-    }
-    adapter_tunables_t defaults;
-    tunables_from_params(&defaults, &adapter.params, preset);
     adapter_tunables_t *t = &tunables;
-    t->preset = preset;
-    t->observer = (t->observer == UNSET_U8) ? defaults.observer : t->observer;
-    t->pos_500hz = (t->pos_500hz == UNSET_U8) ? defaults.pos_500hz : t->pos_500hz;
-    t->out_mode = (t->out_mode > HGDO_OUT_FORCE_TORQUE) ? HGDO_OUT_FORCE : t->out_mode;
-    keep_or_default(&t->eps1, defaults.eps1);
-    keep_or_default(&t->eps2, defaults.eps2);
-    keep_or_default3(t->lambda1, defaults.lambda1);
-    keep_or_default3(t->k1, defaults.k1);
-    keep_or_default3(t->gain_l1, defaults.gain_l1);
-    keep_or_default(&t->mu1, defaults.mu1);
-    keep_or_default3(t->lambda2, defaults.lambda2);
-    keep_or_default3(t->k2, defaults.k2);
-    keep_or_default3(t->gain_l2, defaults.gain_l2);
-    keep_or_default(&t->mu2, defaults.mu2);
-    keep_or_default(&t->ref_wn, defaults.ref_wn);
-    keep_or_default(&t->mass, defaults.mass);
-    keep_or_default(&t->motor_tau, defaults.motor_tau);
-    keep_or_default(&t->tilt_max_deg, defaults.tilt_max_deg);
-    keep_or_default(&t->dhat1_max, defaults.dhat1_max);
-    keep_or_default(&t->dhat2_max, defaults.dhat2_max);
-    hgdo_params_t stored = adapter.params;
-    params_from_tunables(&stored);
-    if (hgdo_params_check(&stored, 0, 0u) == HGDO_OK) {
-        adapter.params = stored;
-    } else {
-        logs.rejected_params++;
+    int32_t preset = t->preset;
+    uint8_t out_mode = (t->out_mode <= HGDO_OUT_FORCE_TORQUE) ? t->out_mode : HGDO_OUT_FORCE;
+    hgdo_params_t base;
+    uint32_t rejected = 0u;
+    if (preset_on_airframe(&base, preset) != HGDO_OK) {
+        preset = HGDO_PRESET_CRAZYFLIE;
+        preset_on_airframe(&base, preset);
+        rejected++;
     }
-    adapter.preset_loaded = preset;
-    uint8_t out_mode = t->out_mode;
-    tunables_from_params(t, &adapter.params, preset);
-    t->out_mode = out_mode;
+    hgdo_params_t next = base;
+    if (preset != HGDO_PRESET_CRAZYFLIE) {
+        hgdo_params_t cf;
+        adapter_tunables_t cf_t, preset_t;
+        preset_on_airframe(&cf, HGDO_PRESET_CRAZYFLIE);
+        tunables_from_params(&cf_t, &cf, HGDO_PRESET_CRAZYFLIE, out_mode);
+        tunables_from_params(&preset_t, &base, (uint8_t)preset, out_mode);
+        /* field by field: the three uint8 flags after preset singly, then the floats */
+        _Static_assert(offsetof(adapter_tunables_t, eps1) == 4u, "tunables: 4 bytes, floats");
+        const uint8_t *cf_bytes = (const uint8_t *)&cf_t;
+        const uint8_t *pr_bytes = (const uint8_t *)&preset_t;
+        uint8_t *t_bytes = (uint8_t *)t;
+        for (size_t i = 1; i < sizeof *t; i += (i < 4u) ? 1u : sizeof(float)) {
+            size_t n = (i < 4u) ? 1u : sizeof(float);
+            if (memcmp(t_bytes + i, cf_bytes + i, n) == 0) {
+                memcpy(t_bytes + i, pr_bytes + i, n);
+            }
+        }
+    }
+    params_from_tunables(&next, t);
+    if (t->pos_500hz > 1u || hgdo_params_check(&next, 0, 0u) != HGDO_OK) {
+        next = base;
+        rejected++;
+    }
+    tunables_from_params(&param_side.tunables, &next, (uint8_t)preset, out_mode);
+    param_side.params = next;
+    param_side.rejected += rejected;
+    if (!tunables_equal(t, &param_side.tunables)) {
+        *t = param_side.tunables;
+    }
+    adapter.params = next;
+    adapter.out_mode = out_mode;
+    publish(&next, out_mode);
+    adapter.applied_seq = published.seq;
 }
 
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
@@ -495,21 +667,24 @@ void controllerOutOfTreeInit(void)
 {
     /* runs on every controller switch: all state and counters restart, tuned values stay */
     memset(&logs, 0, sizeof logs);
+    adapter.flying = false;
     if (!adapter.params_loaded) {
         load_initial_params();
         adapter.params_loaded = true;
-        adapter.params_dirty = false;
-        adapter.preset_dirty = false;
-    } else if (adapter.params_dirty) {
-        apply_pending_params(); /* writes made while another controller was active */
+    } else {
+        apply_published_params(); /* writes made while another controller was active */
     }
     hgdo_init(&adapter.ctrl, &adapter.params);
     memset(&adapter.out, 0, sizeof adapter.out);
     memset(&adapter.meas, 0, sizeof adapter.meas);
     memset(&adapter.sp, 0, sizeof adapter.sp);
     adapter.yaw_target_valid = false;
+    adapter.yaw_target_rad = 0.0f;
     adapter.setpoint_kind = HGDO_SP_OFF;
-    adapter.cycles_count = 0u;
+    adapter.rejected_at_init = param_side.rejected;
+    adapter.apply_rejected = 0u;
+    adapter.cycle_window_sum = 0u;
+    adapter.cycle_window_calls = 0u;
     cycle_counter_enable();
 }
 
@@ -523,14 +698,29 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
                          const stabilizerStep_t stabilizerStep)
 {
     uint32_t start = cycle_counter();
-    if (adapter.params_dirty) {
-        apply_pending_params();
+    apply_published_params();
+    /* convert into scratch; nothing is kept unless the core accepts the tick */
+    hgdo_measurement_t meas;
+    hgdo_setpoint_t sp;
+    float yaw;
+    bool state_ok = measurement_from_firmware(state, sensors, &meas);
+    int32_t kind = setpoint_from_firmware(setpoint, &meas, state_ok, &sp, &yaw);
+    adapter.setpoint_kind = kind;
+    hgdo_step(&adapter.ctrl, &meas, &sp, stabilizerStep, &adapter.out);
+    if (adapter.out.status == HGDO_OK) {
+        adapter.meas = meas;
+        adapter.sp = sp;
+        if (kind == HGDO_SP_OFF) {
+            adapter.yaw_target_valid = false;
+        } else {
+            adapter.yaw_target_rad = yaw;
+            adapter.yaw_target_valid = true;
+            logs.unsupported_ticks += (kind == HGDO_SP_UNSUPPORTED) ? 1u : 0u;
+        }
     }
-    measurement_from_firmware(state, sensors, &adapter.meas);
-    setpoint_from_firmware(setpoint, &adapter.meas, &adapter.sp);
-    hgdo_step(&adapter.ctrl, &adapter.meas, &adapter.sp, stabilizerStep, &adapter.out);
+    adapter.flying = kind != HGDO_SP_OFF;
     write_control(control);
-    update_logs(cycle_counter() - start);
+    update_logs(control, cycle_counter() - start);
 }
 
 const hgdo_measurement_t *hgdo_adapter_measurement(void)
@@ -556,6 +746,58 @@ const hgdo_params_t *hgdo_adapter_params(void)
 int32_t hgdo_adapter_setpoint_kind(void)
 {
     return adapter.setpoint_kind;
+}
+
+/* ---- state audit (tests and the fuzz harness) --------------------------------------------- */
+static uint32_t count_nonfinite(const float *v, size_t n)
+{
+    uint32_t bad = 0u;
+    for (size_t i = 0; i < n; i++) {
+        bad += finite_abs_below(v[i], 3.4e38f) ? 0u : 1u;
+    }
+    return bad;
+}
+
+#define NONFINITE_FIELD(x) count_nonfinite((const float *)&(x), sizeof(x) / sizeof(float))
+
+static uint32_t nonfinite_params(const hgdo_params_t *p)
+{
+    /* the float fields run from mass_kg up to observer */
+    return count_nonfinite(&p->mass_kg,
+                           (offsetof(hgdo_params_t, observer) - offsetof(hgdo_params_t, mass_kg)) /
+                               sizeof(float));
+}
+
+static uint32_t nonfinite_observer(const hgdo_observer_t *o)
+{
+    return NONFINITE_FIELD(o->dhat) + NONFINITE_FIELD(o->x_prev) + NONFINITE_FIELD(o->aux) +
+           NONFINITE_FIELD(o->dhat_rate);
+}
+
+uint32_t hgdo_adapter_nonfinite_count(void)
+{
+    const hgdo_controller_t *c = &adapter.ctrl;
+    const adapter_tunables_t *tp[2] = {&tunables, &param_side.tunables};
+    uint32_t bad = nonfinite_params(&c->params) + nonfinite_params(&adapter.params) +
+                   nonfinite_params(&published.params) + nonfinite_params(&param_side.params);
+    bad += nonfinite_observer(&c->obs1) + nonfinite_observer(&c->obs2);
+    bad += NONFINITE_FIELD(c->ref.value) + NONFINITE_FIELD(c->ref.rate);
+    bad += NONFINITE_FIELD(c->thrust_cmd_n) + NONFINITE_FIELD(c->eta_cmd_rad);
+    bad += NONFINITE_FIELD(c->applied_thrust_n) + NONFINITE_FIELD(c->applied_torque_nm);
+    bad += NONFINITE_FIELD(c->model_thrust_n) + NONFINITE_FIELD(c->model_torque_nm);
+    bad += NONFINITE_FIELD(c->accel_sum_mps2) + NONFINITE_FIELD(c->last_motor);
+    bad += NONFINITE_FIELD(adapter.meas) + NONFINITE_FIELD(adapter.sp.position_m) +
+           NONFINITE_FIELD(adapter.sp.velocity_mps) + NONFINITE_FIELD(adapter.sp.acceleration_mps2) +
+           NONFINITE_FIELD(adapter.sp.yaw_rad) + NONFINITE_FIELD(adapter.sp.eta_rad) +
+           NONFINITE_FIELD(adapter.sp.thrust_n) + NONFINITE_FIELD(adapter.yaw_target_rad);
+    bad += count_nonfinite(adapter.out.motor,
+                           offsetof(hgdo_output_t, status) / sizeof(float));
+    for (int i = 0; i < 2; i++) {
+        bad += count_nonfinite(&tp[i]->eps1, (sizeof(adapter_tunables_t) -
+                                              offsetof(adapter_tunables_t, eps1)) / sizeof(float));
+    }
+    bad += count_nonfinite(logs.dhat1, offsetof(adapter_logs_t, status) / sizeof(float));
+    return bad;
 }
 
 /* ---- params and logs: every group.name is at most 25 characters ---------------------------- */
@@ -595,6 +837,12 @@ HGDO_PARAM(PARAM_FLOAT, motorTau, &tunables.motor_tau)
 HGDO_PARAM(PARAM_FLOAT, tiltMax, &tunables.tilt_max_deg)
 HGDO_PARAM(PARAM_FLOAT, dhat1Max, &tunables.dhat1_max)
 HGDO_PARAM(PARAM_FLOAT, dhat2Max, &tunables.dhat2_max)
+/* the airframe constants in use (the firmware's macros), read-only */
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, armLength, &airframe_arm_length_m)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrustMax, &airframe_thrust_max_n)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrustMin, &airframe_thrust_min_n)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrust2Torque, &airframe_thrust_to_torque_m)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, cfMass, &airframe_mass_kg)
 PARAM_GROUP_STOP(hgdo)
 
 LOG_GROUP_START(hgdo)

@@ -31,6 +31,8 @@ const hgdo_setpoint_t *hgdo_adapter_setpoint(void);
 const hgdo_output_t *hgdo_adapter_output(void);
 const hgdo_params_t *hgdo_adapter_params(void);
 int32_t hgdo_adapter_setpoint_kind(void);
+/** Non-finite floats in all adapter and controller state (0 after any input, any write). */
+uint32_t hgdo_adapter_nonfinite_count(void);
 /* HGDO_FW_CDEF_END */
 
 #endif

@@ -27,9 +27,6 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
                       "install the package with `pip install .`") from exc
 
 GRAVITY = 9.81
-THRUST_MAX_N = 0.12          # platform_defaults_cf2.h, per motor
-ARM_LENGTH_M = 0.046
-THRUST2TORQUE_M = 0.0069929
 LEGACY_THRUST_FULL_SCALE = 65535.0
 
 PARAM_TYPES = {0x00: ("int8_t", -128, 127), 0x01: ("int16_t", -32768, 32767),
@@ -56,6 +53,20 @@ def _table(first, group_name: str):
         entries[f"{group}.{ffi.string(first[i].name).decode()}"] = first[i]
         i += 1
     return entries
+
+
+def _airframe_constant(name: str) -> float:
+    """A read-only airframe param of the adapter: the firmware macro its build used (on the
+    host, firmware_patch/host/include/platform_defaults.h)."""
+    entry = _table(lib.hgdo_host_param_table_hgdo(), "hgdo")[f"hgdo.{name}"]
+    return float(ffi.cast("float *", entry.address)[0])
+
+
+THRUST_MAX_N = _airframe_constant("thrustMax")        # per motor [N]
+THRUST_MIN_N = _airframe_constant("thrustMin")        # per motor: below it PWM 0 [N]
+ARM_LENGTH_M = _airframe_constant("armLength")
+THRUST2TORQUE_M = _airframe_constant("thrust2Torque")
+CF_MASS_KG = _airframe_constant("cfMass")
 
 
 class FirmwareController:

@@ -229,12 +229,14 @@ def test_airframe_constants_are_the_firmware_macros_and_read_only(fw):
     assert p.motor_thrust_max_n == np.float32(0.12)
     assert p.thrust_max_n == np.float32(4 * np.float32(0.12))
     assert p.mass_kg == np.float32(0.029)
+    assert p.motor_thrust_min_n == np.float32(0.012817578393224994)  # the motors' dead zone
     # the paper preset keeps the airframe (the vehicle is what it is) and its own mass
     fw.set_param("hgdo.preset", 0)
     fw.step(1)
     p = lib.hgdo_adapter_params()
     assert p.thrust_to_torque_m == np.float32(0.0069928948992470565)
     assert p.mass_kg == np.float32(0.028)
+    assert p.motor_thrust_min_n == np.float32(0.012817578393224994)
 
 
 DEFAULTS_SCRIPT = r"""

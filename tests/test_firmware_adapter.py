@@ -13,7 +13,7 @@ lib, ffi = fwm.lib, fwm.ffi
 
 
 AIRFRAME_FIELDS = ("arm_length_m", "thrust_to_torque_m", "motor_thrust_max_n", "thrust_max_n",
-                   "mass_kg")
+                   "motor_thrust_min_n", "mass_kg")
 
 
 @pytest.fixture

@@ -101,6 +101,7 @@ static int32_t preset_on_airframe(hgdo_params_t *p, int32_t preset)
     p->thrust_to_torque_m = airframe_thrust_to_torque_m;
     p->motor_thrust_max_n = airframe_thrust_max_n;
     p->thrust_max_n = 4.0f * airframe_thrust_max_n;
+    p->motor_thrust_min_n = airframe_thrust_min_n; /* below it a motor gets PWM 0 (motors.c) */
     if (preset == HGDO_PRESET_CRAZYFLIE) {
         p->mass_kg = airframe_mass_kg;
     }

@@ -169,7 +169,9 @@ typedef struct {
     float yaw_target_rad;
     int32_t setpoint_kind;
     uint32_t applied_seq;
-    uint32_t rejected_at_init;      /* param_side.rejected when the counters restarted */
+    uint32_t rejected_at_init;      /* nRejPar baseline: param_side.rejected at the last step
+                                       before this init (writes in between are counted) */
+    uint32_t rejected_at_last_step;
     uint32_t apply_rejected;        /* published sets the core refused (the check passed) */
     uint32_t cycle_window_sum;
     uint32_t cycle_window_calls;
@@ -178,8 +180,11 @@ typedef struct {
 /* The crazyflie preset's values: the firmware reports a parameter's default from the .data
    image, so these are what cflib reads as defaults (test_adapter_safety checks them against
    hgdo_params_preset). Stored values overwrite them before the first init. */
+#ifndef HGDO_OUT_MODE_DEFAULT
+#define HGDO_OUT_MODE_DEFAULT HGDO_OUT_FORCE /* a build may default to HGDO_OUT_FORCE_TORQUE */
+#endif
 static adapter_tunables_t tunables = {
-    HGDO_PRESET_CRAZYFLIE, HGDO_OBSERVER_HGDO, HGDO_OUT_FORCE, 0u, 0.06f, 0.01f,
+    HGDO_PRESET_CRAZYFLIE, HGDO_OBSERVER_HGDO, HGDO_OUT_MODE_DEFAULT, 0u, 0.06f, 0.01f,
     {2.0f, 2.0f, 2.5f}, {0.4f, 0.4f, 0.4f}, {1.2f, 1.2f, 2.2f}, 0.5f,
     {4.0f, 4.0f, 4.0f}, {3.0f, 3.0f, 2.0f}, {5.0f, 5.0f, 3.0f}, 1.0f,
     40.0f, CF_MASS, 0.05f, 30.0f, 0.5f * 9.81f, 200.0f};
@@ -568,6 +573,11 @@ static void write_control(control_t *control)
     }
 }
 
+static void update_rejected_log(void)
+{
+    logs.rejected_params = param_side.rejected - adapter.rejected_at_init + adapter.apply_rejected;
+}
+
 static void update_logs(const control_t *control, uint32_t cycles)
 {
     const hgdo_output_t *o = &adapter.out;
@@ -588,7 +598,8 @@ static void update_logs(const control_t *control, uint32_t cycles)
     if (o->status != HGDO_OK) {
         logs.bad_input_ticks++;
     }
-    logs.rejected_params = param_side.rejected - adapter.rejected_at_init + adapter.apply_rejected;
+    adapter.rejected_at_last_step = param_side.rejected;
+    update_rejected_log();
     logs.cycles_last = cycles;
     if (cycles > logs.cycles_max) {
         logs.cycles_max = cycles;
@@ -682,8 +693,9 @@ void controllerOutOfTreeInit(void)
     adapter.yaw_target_valid = false;
     adapter.yaw_target_rad = 0.0f;
     adapter.setpoint_kind = HGDO_SP_OFF;
-    adapter.rejected_at_init = param_side.rejected;
+    adapter.rejected_at_init = adapter.rejected_at_last_step;
     adapter.apply_rejected = 0u;
+    update_rejected_log();
     adapter.cycle_window_sum = 0u;
     adapter.cycle_window_calls = 0u;
     cycle_counter_enable();

@@ -299,29 +299,39 @@ def test_torn_parameter_write_is_never_applied(fw):
     assert lib.hgdo_adapter_params().eps1 == np.float32(0.08)
 
 
-def test_structural_changes_only_with_the_setpoint_off(fw):
-    hover_state(fw)
-    fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0, 0.0, 0.5)))
-    for tick in range(1, 50):
+@pytest.mark.parametrize("observer", [lib.HGDO_OBSERVER_UDE, lib.HGDO_OBSERVER_ESO,
+                                      lib.HGDO_OBSERVER_OFF])
+def test_observer_switch_in_flight_restarts_the_observers_without_a_kick(fw, observer):
+    # cruising at 0.5 m/s along x (issue 9, defect 6: HGDO -> UDE gave dhat1x = 7 m/s^2 and
+    # a pitch command at the tilt cone, the UDE's state starting at 0)
+    tick = 1
+    for _ in range(300):
+        fwm.fill_state(fw.state, fw.sensors, (0.0005 * tick, 0.0, 0.5), (0.5, 0.0, 0.0),
+                       (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0005 * tick, 0.0, 0.5)))
+        fw.setpoint.velocity.x = 0.5
         fw.step(tick)
-    for name, value in (("hgdo.observer", 2), ("hgdo.pos500", 1), ("hgdo.preset", 0)):
-        rejected = fw.get_log("hgdo.nRejPar")
-        old = fw.get_param(name)
-        fw.set_param(name, value)
-        fw.step(50)
-        assert fw.get_param(name) == old, name          # reverted: reads what flies
-        assert fw.get_log("hgdo.nRejPar") == rejected + 1, name
-    assert lib.hgdo_adapter_params().observer == lib.HGDO_OBSERVER_HGDO
-    # a gain is fine in flight
-    fw.set_param("hgdo.lam1x", 2.5)
-    fw.step(51)
-    assert lib.hgdo_adapter_params().lambda1[0] == np.float32(2.5)
-    # with the setpoint off the observer can change
-    ffi.memmove(fw.setpoint, b"\0" * ffi.sizeof("setpoint_t"), ffi.sizeof("setpoint_t"))
-    fw.step(52)
-    fw.set_param("hgdo.observer", 2)
-    fw.step(53)
-    assert lib.hgdo_adapter_params().observer == 2 and fw.get_param("hgdo.observer") == 2
+        tick += 1
+    fw.set_param("hgdo.observer", observer)
+    worst_dhat, worst_tilt = 0.0, 0.0
+    for _ in range(200):
+        fwm.fill_state(fw.state, fw.sensors, (0.0005 * tick, 0.0, 0.5), (0.5, 0.0, 0.0),
+                       (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0005 * tick, 0.0, 0.5)))
+        fw.setpoint.velocity.x = 0.5
+        fw.step(tick)
+        tick += 1
+        out = fw.core_output()
+        assert out["status"] == lib.HGDO_OK
+        worst_dhat = max(worst_dhat, float(np.max(np.abs(out["dhat1_mps2"][:2]))))
+        worst_tilt = max(worst_tilt, float(np.max(np.abs(out["eta_cmd_rad"][:2]))))
+    assert lib.hgdo_adapter_params().observer == observer
+    assert fw.get_param("hgdo.observer") == observer and fw.get_log("hgdo.nRejPar") == 0
+    # the state is steady: a consistent restart estimates ~0 horizontally (0.1 m/s^2 covers
+    # the float32 differencing of the ramp); the command stays far inside the 30 deg cone
+    assert worst_dhat < 0.1, worst_dhat
+    assert worst_tilt < math.radians(3.0), worst_tilt
+    assert_adapter_state_finite()
 
 
 def test_cycle_mean_is_exact_over_each_one_second_window(fw):

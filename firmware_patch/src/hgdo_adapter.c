@@ -164,13 +164,12 @@ typedef struct {
     hgdo_output_t out;
     uint8_t out_mode;               /* applied */
     bool params_loaded;
-    volatile bool flying;           /* last setpoint not off: read by the param task */
     bool yaw_target_valid;
     float yaw_target_rad;
     int32_t setpoint_kind;
     uint32_t applied_seq;
     uint32_t rejected_at_init;      /* nRejPar baseline: param_side.rejected at the last step
-                                       before this init (writes in between are counted) */
+                                       or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
     uint32_t apply_rejected;        /* published sets the core refused (the check passed) */
     uint32_t cycle_window_sum;
@@ -249,12 +248,18 @@ static void params_from_tunables(hgdo_params_t *p, const adapter_tunables_t *t)
     p->dhat2_limit_radps2 = t->dhat2_max;
 }
 
-/* Changes that restart the loops' structure: accepted only with the setpoint off. */
-static bool structural_change(const hgdo_params_t *a, const hgdo_params_t *b)
+/* Changes whose observer state does not carry over (another estimator's state, another
+   sample time): the affected observers restart, consistently (dhat = 0), as at take-off. */
+static void restart_changed_observers(hgdo_controller_t *c, const hgdo_params_t *old,
+                                      const hgdo_params_t *next)
 {
-    return a->observer != b->observer || a->outer_rate_hz != b->outer_rate_hz ||
-           a->inner_rate_hz != b->inner_rate_hz || a->discretisation != b->discretisation ||
-           a->mixer != b->mixer || a->tick_rate_hz != b->tick_rate_hz;
+    bool kind = old->observer != next->observer || old->discretisation != next->discretisation;
+    if (kind || old->outer_rate_hz != next->outer_rate_hz || old->tick_rate_hz != next->tick_rate_hz) {
+        hgdo_observer_reset(&c->obs1);
+    }
+    if (kind || old->inner_rate_hz != next->inner_rate_hz || old->tick_rate_hz != next->tick_rate_hz) {
+        hgdo_observer_reset(&c->obs2);
+    }
 }
 
 static void publish(const hgdo_params_t *p, uint8_t out_mode)
@@ -276,9 +281,6 @@ static void accept_or_restore(const hgdo_params_t *next, uint8_t preset_loaded)
     const adapter_tunables_t *t = &tunables;
     bool ok = t->out_mode <= HGDO_OUT_FORCE_TORQUE && t->pos_500hz <= 1u &&
               hgdo_params_check(next, 0, 0u) == HGDO_OK;
-    if (ok && adapter.flying && structural_change(next, &param_side.params)) {
-        ok = false; /* README: preset, observer and pos500 only with the setpoint off */
-    }
     if (!ok) {
         tunables = param_side.tunables;
         param_side.rejected++;
@@ -300,8 +302,7 @@ static void on_param_write(void)
 static void on_preset_write(void)
 {
     hgdo_params_t next;
-    /* a preset replaces every gain at once: only with the setpoint off */
-    if (adapter.flying || preset_on_airframe(&next, tunables.preset) != HGDO_OK) {
+    if (preset_on_airframe(&next, tunables.preset) != HGDO_OK) {
         tunables = param_side.tunables;
         param_side.rejected++;
         return;
@@ -312,8 +313,7 @@ static void on_preset_write(void)
     accept_or_restore(&next, preset);
 }
 
-/* Stabilizer task, start of a step: apply a newly published set if it was read whole. A
-   structural change that raced a take-off waits for the setpoint to be off. */
+/* Stabilizer task, start of a step: apply a newly published set if it was read whole. */
 static void apply_published_params(void)
 {
     uint32_t seq = published.seq;
@@ -327,11 +327,10 @@ static void apply_published_params(void)
     if (published.seq != seq) {
         return; /* written meanwhile: the next step reads it again */
     }
-    if (adapter.flying && structural_change(&next, &adapter.params)) {
-        return;
-    }
     adapter.applied_seq = seq;
+    hgdo_params_t old = adapter.params;
     if (hgdo_set_params(&adapter.ctrl, &next) == HGDO_OK) {
+        restart_changed_observers(&adapter.ctrl, &old, &next);
         adapter.params = next;
         adapter.out_mode = out_mode;
     } else {
@@ -679,7 +678,6 @@ void controllerOutOfTreeInit(void)
 {
     /* runs on every controller switch: all state and counters restart, tuned values stay */
     memset(&logs, 0, sizeof logs);
-    adapter.flying = false;
     if (!adapter.params_loaded) {
         load_initial_params();
         adapter.params_loaded = true;
@@ -694,6 +692,7 @@ void controllerOutOfTreeInit(void)
     adapter.yaw_target_rad = 0.0f;
     adapter.setpoint_kind = HGDO_SP_OFF;
     adapter.rejected_at_init = adapter.rejected_at_last_step;
+    adapter.rejected_at_last_step = param_side.rejected;
     adapter.apply_rejected = 0u;
     update_rejected_log();
     adapter.cycle_window_sum = 0u;
@@ -731,7 +730,6 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
             logs.unsupported_ticks += (kind == HGDO_SP_UNSUPPORTED) ? 1u : 0u;
         }
     }
-    adapter.flying = kind != HGDO_SP_OFF;
     write_control(control);
     update_logs(control, cycle_counter() - start);
 }

@@ -80,10 +80,7 @@ class FirmwareController:
         self.sensors = ffi.new("sensorData_t *")
         self.state = ffi.new("state_t *")
         if preset is not None:
-            # back to a known parameter set (the statics outlive earlier instances); a
-            # controller switch first, so an earlier instance's flight does not count as
-            # flying (preset and observer writes are refused in flight)
-            self.init()
+            # back to a known parameter set (the statics outlive earlier instances)
             self.set_param("hgdo.preset", PRESETS[preset])
             self.set_param("hgdo.outMode", lib.HGDO_OUT_FORCE)
         self.init()

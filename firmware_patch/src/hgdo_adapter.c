@@ -248,17 +248,17 @@ static void params_from_tunables(hgdo_params_t *p, const adapter_tunables_t *t)
     p->dhat2_limit_radps2 = t->dhat2_max;
 }
 
-/* Changes whose observer state does not carry over (another estimator's state, another
-   sample time): the affected observers restart, consistently (dhat = 0), as at take-off. */
-static void restart_changed_observers(hgdo_controller_t *c, const hgdo_params_t *old,
-                                      const hgdo_params_t *next)
+/* Another sample time (pos500): the observer re-anchors at its next sample, keeping its
+   estimate, so the one interval of the old length is not read as a disturbance. A change of
+   observer kind or eps is carried over by hgdo_set_params itself. */
+static void resync_on_rate_change(hgdo_controller_t *c, const hgdo_params_t *old,
+                                  const hgdo_params_t *next)
 {
-    bool kind = old->observer != next->observer || old->discretisation != next->discretisation;
-    if (kind || old->outer_rate_hz != next->outer_rate_hz || old->tick_rate_hz != next->tick_rate_hz) {
-        hgdo_observer_reset(&c->obs1);
+    if (old->outer_rate_hz != next->outer_rate_hz || old->tick_rate_hz != next->tick_rate_hz) {
+        hgdo_observer_resync(&c->obs1);
     }
-    if (kind || old->inner_rate_hz != next->inner_rate_hz || old->tick_rate_hz != next->tick_rate_hz) {
-        hgdo_observer_reset(&c->obs2);
+    if (old->inner_rate_hz != next->inner_rate_hz || old->tick_rate_hz != next->tick_rate_hz) {
+        hgdo_observer_resync(&c->obs2);
     }
 }
 
@@ -330,7 +330,7 @@ static void apply_published_params(void)
     adapter.applied_seq = seq;
     hgdo_params_t old = adapter.params;
     if (hgdo_set_params(&adapter.ctrl, &next) == HGDO_OK) {
-        restart_changed_observers(&adapter.ctrl, &old, &next);
+        resync_on_rate_change(&adapter.ctrl, &old, &next);
         adapter.params = next;
         adapter.out_mode = out_mode;
     } else {
@@ -779,34 +779,23 @@ static uint32_t nonfinite_params(const hgdo_params_t *p)
                                sizeof(float));
 }
 
-static uint32_t nonfinite_observer(const hgdo_observer_t *o)
-{
-    return NONFINITE_FIELD(o->dhat) + NONFINITE_FIELD(o->x_prev) + NONFINITE_FIELD(o->aux) +
-           NONFINITE_FIELD(o->dhat_rate);
-}
-
 uint32_t hgdo_adapter_nonfinite_count(void)
 {
     const hgdo_controller_t *c = &adapter.ctrl;
-    const adapter_tunables_t *tp[2] = {&tunables, &param_side.tunables};
     uint32_t bad = nonfinite_params(&c->params) + nonfinite_params(&adapter.params) +
                    nonfinite_params(&published.params) + nonfinite_params(&param_side.params);
-    bad += nonfinite_observer(&c->obs1) + nonfinite_observer(&c->obs2);
-    bad += NONFINITE_FIELD(c->ref.value) + NONFINITE_FIELD(c->ref.rate);
-    bad += NONFINITE_FIELD(c->thrust_cmd_n) + NONFINITE_FIELD(c->eta_cmd_rad);
-    bad += NONFINITE_FIELD(c->applied_thrust_n) + NONFINITE_FIELD(c->applied_torque_nm);
-    bad += NONFINITE_FIELD(c->model_thrust_n) + NONFINITE_FIELD(c->model_torque_nm);
-    bad += NONFINITE_FIELD(c->accel_sum_mps2) + NONFINITE_FIELD(c->last_motor);
+    bad += hgdo_state_finite(c) ? 0u : 1u; /* the core's own audit of its state */
     bad += NONFINITE_FIELD(adapter.meas) + NONFINITE_FIELD(adapter.sp.position_m) +
            NONFINITE_FIELD(adapter.sp.velocity_mps) + NONFINITE_FIELD(adapter.sp.acceleration_mps2) +
            NONFINITE_FIELD(adapter.sp.yaw_rad) + NONFINITE_FIELD(adapter.sp.eta_rad) +
            NONFINITE_FIELD(adapter.sp.thrust_n) + NONFINITE_FIELD(adapter.yaw_target_rad);
     bad += count_nonfinite(adapter.out.motor,
                            offsetof(hgdo_output_t, status) / sizeof(float));
-    for (int i = 0; i < 2; i++) {
-        bad += count_nonfinite(&tp[i]->eps1, (sizeof(adapter_tunables_t) -
-                                              offsetof(adapter_tunables_t, eps1)) / sizeof(float));
-    }
+    /* the accepted tunables; the param variables themselves are the param task's input and
+       hold whatever a write in progress put there until its callback checks it */
+    bad += count_nonfinite(&param_side.tunables.eps1, (sizeof(adapter_tunables_t) -
+                                                       offsetof(adapter_tunables_t, eps1)) /
+                                                          sizeof(float));
     bad += count_nonfinite(logs.dhat1, offsetof(adapter_logs_t, status) / sizeof(float));
     return bad;
 }

@@ -299,9 +299,11 @@ def test_torn_parameter_write_is_never_applied(fw):
     assert lib.hgdo_adapter_params().eps1 == np.float32(0.08)
 
 
-@pytest.mark.parametrize("observer", [lib.HGDO_OBSERVER_UDE, lib.HGDO_OBSERVER_ESO,
-                                      lib.HGDO_OBSERVER_OFF])
-def test_observer_switch_in_flight_restarts_the_observers_without_a_kick(fw, observer):
+@pytest.mark.parametrize("name, value", [("observer", lib.HGDO_OBSERVER_UDE),
+                                         ("observer", lib.HGDO_OBSERVER_ESO),
+                                         ("observer", lib.HGDO_OBSERVER_OFF), ("pos500", 1),
+                                         ("preset", lib.HGDO_PRESET_PAPER)])
+def test_structural_change_in_flight_is_applied_without_a_kick(fw, name, value):
     # cruising at 0.5 m/s along x (issue 9, defect 6: HGDO -> UDE gave dhat1x = 7 m/s^2 and
     # a pitch command at the tilt cone, the UDE's state starting at 0)
     tick = 1
@@ -312,7 +314,7 @@ def test_observer_switch_in_flight_restarts_the_observers_without_a_kick(fw, obs
         fw.setpoint.velocity.x = 0.5
         fw.step(tick)
         tick += 1
-    fw.set_param("hgdo.observer", observer)
+    fw.set_param(f"hgdo.{name}", value)
     worst_dhat, worst_tilt = 0.0, 0.0
     for _ in range(200):
         fwm.fill_state(fw.state, fw.sensors, (0.0005 * tick, 0.0, 0.5), (0.5, 0.0, 0.0),
@@ -325,9 +327,12 @@ def test_observer_switch_in_flight_restarts_the_observers_without_a_kick(fw, obs
         assert out["status"] == lib.HGDO_OK
         worst_dhat = max(worst_dhat, float(np.max(np.abs(out["dhat1_mps2"][:2]))))
         worst_tilt = max(worst_tilt, float(np.max(np.abs(out["eta_cmd_rad"][:2]))))
-    assert lib.hgdo_adapter_params().observer == observer
-    assert fw.get_param("hgdo.observer") == observer and fw.get_log("hgdo.nRejPar") == 0
-    # the state is steady: a consistent restart estimates ~0 horizontally (0.1 m/s^2 covers
+    assert fw.get_param(f"hgdo.{name}") == value and fw.get_log("hgdo.nRejPar") == 0
+    if name == "observer":
+        assert lib.hgdo_adapter_params().observer == value
+    elif name == "pos500":
+        assert lib.hgdo_adapter_params().outer_rate_hz == 500
+    # the state is steady: the carried-over estimate stays ~0 horizontally (0.1 m/s^2 covers
     # the float32 differencing of the ramp); the command stays far inside the 30 deg cone
     assert worst_dhat < 0.1, worst_dhat
     assert worst_tilt < math.radians(3.0), worst_tilt

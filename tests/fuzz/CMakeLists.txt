@@ -12,3 +12,13 @@ add_executable(fuzz_core fuzz_core.c)
 target_compile_options(fuzz_core PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS} ${HGDO_SAN_FLAGS})
 target_link_libraries(fuzz_core PRIVATE hgdo_fuzz_common)
 add_test(NAME fuzz_core COMMAND fuzz_core)
+
+# The firmware adapter's harness: controllerOutOfTree on the project's host mirrors of the
+# firmware types (the hgdo_adapter_host objects), fuzz_common's flights and random numbers.
+# Quick mode in ctest: 1e6 ticks (about 1 s plain, 3 s under ASan+UBSan).
+add_executable(fuzz_adapter fuzz_adapter.c $<TARGET_OBJECTS:hgdo_adapter_host>)
+target_include_directories(fuzz_adapter PRIVATE ${CMAKE_SOURCE_DIR}/firmware_patch/src
+  ${CMAKE_SOURCE_DIR}/firmware_patch/host/include)
+target_compile_options(fuzz_adapter PRIVATE ${HGDO_WARNINGS} ${HGDO_FP_FLAGS} ${HGDO_SAN_FLAGS})
+target_link_libraries(fuzz_adapter PRIVATE hgdo_fuzz_common)
+add_test(NAME fuzz_adapter COMMAND fuzz_adapter 1000000 1)

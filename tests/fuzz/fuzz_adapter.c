@@ -11,8 +11,9 @@
  *  - recovery: when valid input returns after a bad burst, the first step is OK and within
  *    RECOVERY_STEPS the output is the controller's own again (neither held nor cut), and
  *    holding position with the default parameters, at least one motor is running.
- * Episodes: valid flight (position, velocity, full-state, attitude setpoints, the off
- * setpoint), bad bursts of 1/49/50/51 steps and 2 s in random state or setpoint fields
+ * Episodes, on fuzz_common's valid synthetic flights and random numbers (converted to
+ * firmware units): valid flight (commander, hover, full-state and manual attitude
+ * setpoints, the off setpoint), bad bursts of 1/49/50/51 steps and 2 s in random state or setpoint fields
  * (NaN, +-Inf, huge, random bit patterns, bad quaternions, bad yaw rates), garbage setpoint
  * modes, random param writes mid-flight (valid, invalid, random bits, torn: half the bytes,
  * steps, then the rest and the callback), both output modes.
@@ -28,6 +29,7 @@
 #include <string.h>
 
 #include "controller.h"
+#include "fuzz_common.h"
 #include "hgdo.h"
 #include "hgdo_adapter.h"
 #include "param.h"
@@ -39,45 +41,19 @@ const hgdo_host_param_t *hgdo_host_param_table_hgdo(void);
 #define HOLD_STEPS 50      /* the core's fault_hold_ticks (both presets) */
 #define RECOVERY_STEPS 2   /* firmware_patch/README.md: back by the next attitude step */
 
-/* ---- random numbers (splitmix64) ---------------------------------------------------------- */
-static uint64_t rng_state;
+#define RAD_TO_DEG 57.2957795f
 
-static uint64_t rng_next(void)
-{
-    uint64_t z = (rng_state += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-}
+/* ---- random numbers: fuzz_common's generator ----------------------------------------------- */
+static fuzz_rng_t rng;
 
 static uint32_t rng_below(uint32_t n)
 {
-    return (uint32_t)(rng_next() % n);
+    return fuzz_below(&rng, n);
 }
 
 static float rng_uniform(float lo, float hi)
 {
-    return lo + (hi - lo) * (float)(rng_next() >> 40) * (1.0f / 16777216.0f);
-}
-
-static float bits_to_float(uint32_t bits)
-{
-    float f;
-    memcpy(&f, &bits, sizeof f);
-    return f;
-}
-
-static float bad_value(void)
-{
-    switch (rng_below(7)) {
-    case 0: return NAN;
-    case 1: return INFINITY;
-    case 2: return -INFINITY;
-    case 3: return 1e30f;
-    case 4: return -3.4e38f;
-    case 5: return 2.0e6f;  /* beyond every range the core accepts (gyro: 2e6 deg/s) */
-    default: return bits_to_float(0x7F800000u | (uint32_t)rng_below(0x7FFFFF) | 1u); /* NaN */
-    }
+    return fuzz_range(&rng, lo, hi);
 }
 
 /* ---- counts ------------------------------------------------------------------------------- */
@@ -108,26 +84,42 @@ static setpoint_t setpoint;
 static control_t control;
 static uint32_t step_counter = 1;
 
-/* A valid state near hover: small random attitude (as a unit quaternion), position, velocity. */
+/* The episode's valid synthetic flight (fuzz_common), sampled at the current step and
+   written in firmware units; and how its setpoint is sent. */
+static fuzz_flight_t flight;
+static hgdo_measurement_t flight_m;
+static hgdo_setpoint_t flight_sp;
+static uint32_t setpoint_style;
+
+static void new_flight(void)
+{
+    fuzz_flight_start(&rng, &flight);
+    setpoint_style = rng_below(4);
+}
+
+static void quaternion_from_euler(const float eta[3], quaternion_t *q)
+{
+    float cr = cosf(eta[0] / 2), sr = sinf(eta[0] / 2), cp = cosf(eta[1] / 2);
+    float sp = sinf(eta[1] / 2), cy = cosf(eta[2] / 2), sy = sinf(eta[2] / 2);
+    q->w = cr * cp * cy + sr * sp * sy;
+    q->x = sr * cp * cy - cr * sp * sy;
+    q->y = cr * sp * cy + sr * cp * sy;
+    q->z = cr * cp * sy - sr * sp * cy;
+}
+
 static void valid_state(void)
 {
-    float roll = rng_uniform(-0.3f, 0.3f), pitch = rng_uniform(-0.3f, 0.3f);
-    float yaw = rng_uniform(-3.1f, 3.1f);
-    float cr = cosf(roll / 2), sr = sinf(roll / 2), cp = cosf(pitch / 2), sp = sinf(pitch / 2);
-    float cy = cosf(yaw / 2), sy = sinf(yaw / 2);
-    state.attitudeQuaternion.w = cr * cp * cy + sr * sp * sy;
-    state.attitudeQuaternion.x = sr * cp * cy - cr * sp * sy;
-    state.attitudeQuaternion.y = cr * sp * cy + sr * cp * sy;
-    state.attitudeQuaternion.z = cr * cp * sy - sr * sp * cy;
-    state.position.x = rng_uniform(-2.0f, 2.0f);
-    state.position.y = rng_uniform(-2.0f, 2.0f);
-    state.position.z = rng_uniform(0.0f, 2.0f);
-    state.velocity.x = rng_uniform(-1.0f, 1.0f);
-    state.velocity.y = rng_uniform(-1.0f, 1.0f);
-    state.velocity.z = rng_uniform(-1.0f, 1.0f);
-    sensors.gyro.x = rng_uniform(-100.0f, 100.0f);
-    sensors.gyro.y = rng_uniform(-100.0f, 100.0f);
-    sensors.gyro.z = rng_uniform(-100.0f, 100.0f);
+    fuzz_flight_sample(&flight, step_counter, &flight_m, &flight_sp);
+    state.position.x = flight_m.position_m[0];
+    state.position.y = flight_m.position_m[1];
+    state.position.z = flight_m.position_m[2];
+    state.velocity.x = flight_m.velocity_mps[0];
+    state.velocity.y = flight_m.velocity_mps[1];
+    state.velocity.z = flight_m.velocity_mps[2];
+    quaternion_from_euler(flight_m.eta_rad, &state.attitudeQuaternion);
+    sensors.gyro.x = flight_m.gyro_radps[0] * RAD_TO_DEG;
+    sensors.gyro.y = flight_m.gyro_radps[1] * RAD_TO_DEG;
+    sensors.gyro.z = flight_m.gyro_radps[2] * RAD_TO_DEG;
 }
 
 static void clear_setpoint(void)
@@ -135,26 +127,37 @@ static void clear_setpoint(void)
     memset(&setpoint, 0, sizeof setpoint);
 }
 
-/* One of the setpoints the firmware's commanders send (valid values). */
+/* The flight's setpoint as one of the firmware's commanders sends it (call after
+   valid_state, which samples the flight). */
 static void valid_setpoint(void)
 {
     clear_setpoint();
     setpoint_mode_t *m = &setpoint.mode;
-    setpoint.position.x = rng_uniform(-2.0f, 2.0f);
-    setpoint.position.y = rng_uniform(-2.0f, 2.0f);
-    setpoint.position.z = rng_uniform(0.2f, 2.0f);
-    setpoint.velocity.x = rng_uniform(-1.0f, 1.0f);
-    setpoint.velocity.y = rng_uniform(-1.0f, 1.0f);
-    setpoint.velocity.z = rng_uniform(-0.5f, 0.5f);
-    setpoint.acceleration.x = rng_uniform(-2.0f, 2.0f);
-    setpoint.acceleration.y = rng_uniform(-2.0f, 2.0f);
-    setpoint.acceleration.z = rng_uniform(-2.0f, 2.0f);
-    float yaw = rng_uniform(-3.1f, 3.1f);
-    switch (rng_below(5)) {
+    const hgdo_setpoint_t *f = &flight_sp;
+    setpoint.position.x = f->position_m[0];
+    setpoint.position.y = f->position_m[1];
+    setpoint.position.z = f->position_m[2];
+    setpoint.velocity.x = f->velocity_mps[0];
+    setpoint.velocity.y = f->velocity_mps[1];
+    setpoint.velocity.z = f->velocity_mps[2];
+    setpoint.acceleration.x = f->acceleration_mps2[0];
+    setpoint.acceleration.y = f->acceleration_mps2[1];
+    setpoint.acceleration.z = f->acceleration_mps2[2];
+    if (f->mode == HGDO_MODE_ATTITUDE) { /* manual: legacy pitch sign and thrust scale */
+        m->roll = m->pitch = modeAbs;
+        m->yaw = modeVelocity;
+        setpoint.attitude.roll = f->eta_rad[0] * RAD_TO_DEG;
+        setpoint.attitude.pitch = -f->eta_rad[1] * RAD_TO_DEG;
+        setpoint.attitudeRate.yaw = rng_uniform(-200.0f, 200.0f);
+        setpoint.thrust = f->thrust_n / (4.0f * THRUST_MAX) * 65535.0f;
+        return;
+    }
+    float yaw = f->yaw_rad;
+    switch (setpoint_style) {
     case 0: /* high-level commander */
         m->x = m->y = m->z = modeAbs;
         m->yaw = modeAbs;
-        setpoint.attitude.yaw = yaw * 57.29578f;
+        setpoint.attitude.yaw = yaw * RAD_TO_DEG;
         break;
     case 1: /* hover: body velocity, absolute height, yaw rate */
         m->x = m->y = modeVelocity;
@@ -170,15 +173,7 @@ static void valid_setpoint(void)
         setpoint.attitudeQuaternion.w = cosf(yaw / 2);
         setpoint.attitudeRate.roll = rng_uniform(-100.0f, 100.0f);
         break;
-    case 3: /* manual attitude */
-        m->roll = m->pitch = modeAbs;
-        m->yaw = modeVelocity;
-        setpoint.attitude.roll = rng_uniform(-20.0f, 20.0f);
-        setpoint.attitude.pitch = rng_uniform(-20.0f, 20.0f);
-        setpoint.attitudeRate.yaw = rng_uniform(-200.0f, 200.0f);
-        setpoint.thrust = rng_uniform(0.0f, 65535.0f);
-        break;
-    default: /* position hold (most common in the fuzz: recovery checks need it) */
+    default: /* position, yaw held */
         m->x = m->y = m->z = modeAbs;
         break;
     }
@@ -199,6 +194,20 @@ static float *const state_fields[] = {
     &state.velocity.y, &state.velocity.z, &state.attitudeQuaternion.x,
     &state.attitudeQuaternion.y, &state.attitudeQuaternion.z, &state.attitudeQuaternion.w,
     &sensors.gyro.x, &sensors.gyro.y, &sensors.gyro.z};
+/* Limits in firmware units (state fields in the order above): |x| beyond is bad. The gyro's
+   1e3 rad/s in deg/s with 1 % margin, so the conversion cannot round it back in range; a
+   quaternion component beyond 2 fails the norm check. */
+static const float state_limits[] = {
+    FUZZ_LIMIT_POSITION_M, FUZZ_LIMIT_POSITION_M, FUZZ_LIMIT_POSITION_M,
+    FUZZ_LIMIT_VELOCITY_MPS, FUZZ_LIMIT_VELOCITY_MPS, FUZZ_LIMIT_VELOCITY_MPS,
+    2.0f, 2.0f, 2.0f, 2.0f,
+    1.01f * FUZZ_LIMIT_RATE_RADPS * RAD_TO_DEG, 1.01f * FUZZ_LIMIT_RATE_RADPS * RAD_TO_DEG,
+    1.01f * FUZZ_LIMIT_RATE_RADPS * RAD_TO_DEG};
+static const float setpoint_limits[] = {
+    FUZZ_LIMIT_POSITION_M, FUZZ_LIMIT_POSITION_M, FUZZ_LIMIT_POSITION_M,
+    FUZZ_LIMIT_VELOCITY_MPS, FUZZ_LIMIT_VELOCITY_MPS, FUZZ_LIMIT_VELOCITY_MPS,
+    FUZZ_LIMIT_ACCEL_MPS2, FUZZ_LIMIT_ACCEL_MPS2, FUZZ_LIMIT_ACCEL_MPS2,
+    1e30f, 1e30f, 1e30f, 1e30f, 2.0f, 2.0f, 2.0f, 2.0f, 1e30f};
 static float *const setpoint_fields[] = {
     &setpoint.position.x, &setpoint.position.y, &setpoint.position.z, &setpoint.velocity.x,
     &setpoint.velocity.y, &setpoint.velocity.z, &setpoint.acceleration.x,
@@ -208,6 +217,8 @@ static float *const setpoint_fields[] = {
     &setpoint.attitudeQuaternion.z, &setpoint.attitudeQuaternion.w, &setpoint.thrust};
 #define N_STATE_FIELDS (sizeof state_fields / sizeof state_fields[0])
 #define N_SETPOINT_FIELDS (sizeof setpoint_fields / sizeof setpoint_fields[0])
+_Static_assert(sizeof state_limits / sizeof state_limits[0] == N_STATE_FIELDS, "limits");
+_Static_assert(sizeof setpoint_limits / sizeof setpoint_limits[0] == N_SETPOINT_FIELDS, "limits");
 
 /* A bad value into one field: a state field, a setpoint field, or a bad quaternion (norm 0
    or 2). target < 0 picks at random. Returns 1 if the step must be bad: a state field, or
@@ -220,12 +231,12 @@ static int inject_bad(int target)
 {
     uint32_t pick = (target < 0) ? rng_below(N_TARGETS) : (uint32_t)target;
     if (pick < N_STATE_FIELDS) {
-        *state_fields[pick] = bad_value();
+        *state_fields[pick] = fuzz_bad_value(&rng, state_limits[pick]);
         return 1;
     }
     pick -= N_STATE_FIELDS;
     if (pick < N_SETPOINT_FIELDS) {
-        *setpoint_fields[pick] = bad_value();
+        *setpoint_fields[pick] = fuzz_bad_value(&rng, setpoint_limits[pick]);
         return pick < POSITION_SETPOINT_FIELDS && setpoint.mode.x == modeAbs &&
                setpoint.mode.y == modeAbs && setpoint.mode.z == modeAbs;
     }
@@ -267,8 +278,8 @@ static void random_param_value(const hgdo_host_param_t *e, uint8_t out[4])
     memcpy(&current, e->address, 4);
     float v;
     switch (rng_below(5)) {
-    case 0: v = bad_value(); break;
-    case 1: v = bits_to_float((uint32_t)rng_next()); break;
+    case 0: v = fuzz_bad_value(&rng, 1e3f); break;
+    case 1: v = fuzz_bits_float(&rng); break;
     case 2: v = -current; break;
     default: v = current * rng_uniform(0.5f, 1.5f); break; /* plausible retune */
     }
@@ -474,7 +485,7 @@ static void episode_garbage_modes(int steps)
                                  &setpoint.mode.quat};
         for (int i = 0; i < 7; i++) {
             if (rng_below(3) == 0) {
-                *modes[i] = (stab_mode_t)(rng_below(4) == 0 ? rng_next() : rng_below(4));
+                *modes[i] = (stab_mode_t)(rng_below(4) == 0 ? fuzz_u32(&rng) : rng_below(4));
             }
         }
         setpoint.velocity_body = rng_below(2) != 0;
@@ -550,7 +561,7 @@ static void episode_bit_patterns(int steps)
         int in_state = 0;
         for (int j = 0; j < n; j++) {
             uint32_t pick = rng_below(N_STATE_FIELDS + N_SETPOINT_FIELDS);
-            float v = bits_to_float((uint32_t)rng_next());
+            float v = fuzz_bits_float(&rng);
             if (pick < N_STATE_FIELDS) {
                 *state_fields[pick] = v;
             } else {
@@ -608,7 +619,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "fuzz_adapter: the episode mask selects no episode\n");
         return 2;
     }
-    rng_state = seed;
+    fuzz_rng_seed(&rng, seed);
     params_table = hgdo_host_param_table_hgdo();
     while (params_table[n_params + 1].type != HGDO_HOST_TABLE_END) {
         n_params++;
@@ -626,6 +637,7 @@ int main(int argc, char **argv)
         }
         episode_step = 0;
         count.episodes[episode_kind]++;
+        new_flight();
         switch (episode_kind) {
         case 0: episode_valid(200 + (int)rng_below(800)); break;
         case 1: episode_burst(burst_lengths[rng_below(4)]); break;

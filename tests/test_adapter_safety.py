@@ -306,23 +306,19 @@ def test_torn_parameter_write_is_never_applied(fw):
 def test_structural_change_in_flight_is_applied_without_a_kick(fw, name, value):
     # cruising at 0.5 m/s along x (issue 9, defect 6: HGDO -> UDE gave dhat1x = 7 m/s^2 and
     # a pitch command at the tilt cone, the UDE's state starting at 0)
-    tick = 1
-    for _ in range(300):
+    def cruise(tick):
         fwm.fill_state(fw.state, fw.sensors, (0.0005 * tick, 0.0, 0.5), (0.5, 0.0, 0.0),
                        (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0005 * tick, 0.0, 0.5)))
         fw.setpoint.velocity.x = 0.5
         fw.step(tick)
-        tick += 1
+
+    for tick in range(1, 301):
+        cruise(tick)
     fw.set_param(f"hgdo.{name}", value)
     worst_dhat, worst_tilt = 0.0, 0.0
-    for _ in range(200):
-        fwm.fill_state(fw.state, fw.sensors, (0.0005 * tick, 0.0, 0.5), (0.5, 0.0, 0.0),
-                       (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-        fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0005 * tick, 0.0, 0.5)))
-        fw.setpoint.velocity.x = 0.5
-        fw.step(tick)
-        tick += 1
+    for tick in range(301, 501):
+        cruise(tick)
         out = fw.core_output()
         assert out["status"] == lib.HGDO_OK
         worst_dhat = max(worst_dhat, float(np.max(np.abs(out["dhat1_mps2"][:2]))))

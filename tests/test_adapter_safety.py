@@ -271,6 +271,49 @@ def test_defaults_as_cflib_reads_them_are_the_preset_values():
         assert math.isfinite(value), name
 
 
+BOOT_SCRIPT = r"""
+import json, sys
+from hgdo import firmware as fwm
+fw = fwm.FirmwareController.__new__(fwm.FirmwareController)
+fw._params = fwm._table(fwm.lib.hgdo_host_param_table_hgdo(), "hgdo")
+fw._logs = fwm._table(fwm.lib.hgdo_host_log_table_hgdo(), "hgdo")
+stored = json.loads(sys.argv[1])
+for name, value in stored.items():   # paramInit: stored values written, no callback
+    entry = fw._params[name]
+    ctype = "float" if (entry.type & 0x0F) == 0x06 else "uint8_t"
+    fwm.ffi.cast(ctype + " *", entry.address)[0] = value
+fwm.lib.controllerOutOfTreeInit()    # the first init after boot
+p = fwm.lib.hgdo_adapter_params()
+print(json.dumps({"eps1": p.eps1, "eps2": p.eps2, "k2p": p.k2[1], "mass": p.mass_kg,
+                  "rejected": fw.get_log("hgdo.nRejPar"),
+                  "read_eps2": fw.get_param("hgdo.eps2"), "read_k2p": fw.get_param("hgdo.k2p")}))
+"""
+
+
+def boot_with_stored(stored):
+    import json
+    out = subprocess.run([sys.executable, "-c", BOOT_SCRIPT, json.dumps(stored)], check=True,
+                         capture_output=True, text=True).stdout
+    return json.loads(out)
+
+
+def test_boot_with_stored_values_over_the_defaults():
+    f32 = lambda v: float(np.float32(v))  # noqa: E731
+    cf, paper = Params.preset("crazyflie"), Params.preset("paper")
+    # a stored tunable over the crazyflie defaults
+    got = boot_with_stored({"hgdo.eps2": 0.02})
+    assert got["eps2"] == f32(0.02) and got["eps1"] == f32(cf.eps1) and got["rejected"] == 0
+    # a stored paper preset supplies every tunable not stored; the stored one is kept
+    got = boot_with_stored({"hgdo.preset": 0, "hgdo.eps2": 0.02})
+    assert got["eps2"] == f32(0.02) and got["read_eps2"] == f32(0.02)
+    assert got["k2p"] == f32(paper.k2[1]) and got["read_k2p"] == f32(paper.k2[1])
+    assert got["mass"] == f32(paper.mass_kg) and got["rejected"] == 0
+    # an invalid stored set falls back to the preset alone, counted
+    got = boot_with_stored({"hgdo.eps2": -1.0})
+    assert got["eps2"] == f32(cf.eps2) and got["read_eps2"] == f32(cf.eps2)
+    assert got["rejected"] == 1
+
+
 def param_bytes(fw, name):
     entry = fw._param_entry(name)[1]
     return ffi.cast("unsigned char *", entry.address)

@@ -615,11 +615,6 @@ static void update_logs(const control_t *control, uint32_t cycles)
     }
 }
 
-static bool tunables_equal(const adapter_tunables_t *a, const adapter_tunables_t *b)
-{
-    return memcmp(a, b, sizeof *a) == 0;
-}
-
 /* First init after boot. The tunables hold the crazyflie preset (their static initialiser)
    with any stored values over them (paramInit runs before the first init). A stored preset
    other than crazyflie supplies every tunable that still holds its crazyflie value; the set
@@ -663,9 +658,7 @@ static void load_initial_params(void)
     tunables_from_params(&param_side.tunables, &next, (uint8_t)preset, out_mode);
     param_side.params = next;
     param_side.rejected += rejected;
-    if (!tunables_equal(t, &param_side.tunables)) {
-        *t = param_side.tunables;
-    }
+    *t = param_side.tunables; /* reads back as applied */
     adapter.params = next;
     adapter.out_mode = out_mode;
     publish(&next, out_mode);

@@ -102,3 +102,45 @@ def test_module_entry_point_runs():
     bad = subprocess.run([sys.executable, "-m", "hgdo.sim", "--scenario", "x"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "unknown 'x'" in bad.stderr
+
+
+def test_ctrl_c_in_paper_ends_at_once_without_traceback_or_partial_results(tmp_path):
+    # Ctrl-C while the figures are written (the longest phase): the child drawing them is
+    # ended, nothing reaches --out, one line instead of a traceback per worker
+    import signal
+    import time
+    out = tmp_path / "paper"
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "hgdo.sim", "paper", "--duration",
+                             "0.5", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if "writing figures" in line:
+            break
+    assert any("writing figures" in x for x in lines), "".join(lines)
+    proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    rest, _ = proc.communicate(timeout=30)
+    ended_s = time.monotonic() - t0
+    text = "".join(lines) + rest
+    assert proc.returncode == 130, text
+    # it was 12 s; well under 1 s on an idle machine, 5 s leaves room for a loaded one
+    assert ended_s < 5.0, ended_s
+    assert "Traceback" not in text and "interrupted (Ctrl-C)" in text, text
+    assert not out.exists() and not list(tmp_path.glob(".paper.incomplete-*"))
+
+
+def test_out_that_cannot_be_written_is_refused_before_running(capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(SystemExit) as exc:
+        sim.main(["paper", "--out", str(blocker / "paper")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{blocker} is a file, not a folder" in err and "Traceback" not in err
+
+
+def test_main_dispatches_through_one_table():
+    # a new subcommand is a name in COMMANDS and a handler in COMMAND_HANDLERS
+    assert set(sim.COMMANDS) | {None} == set(sim.COMMAND_HANDLERS)

@@ -24,7 +24,8 @@ from test_sitl import SitlProcess, watchdog  # noqa: F401  (the autouse watchdog
 
 pytest.importorskip("cflib", reason="cflib 0.1.34 not installed (pip install '.[fly]')")
 
-FAST = ["--estimator-settle", "0", "--settle", "0.5", "--no-plot"]
+FAST = ["--settle", "0.5", "--no-plot"]
+ONBOARD = ["--commander", "onboard"]
 
 
 def fly_cmd(uri, tmp_path, *args):
@@ -85,6 +86,12 @@ def final_z(sitl_output):
     return float(m[-1]) if m else math.nan
 
 
+def motors_off_z(sitl_output):
+    """Height at which the SITL saw the motors stop, each time."""
+    return [float(z) for z in re.findall(r"motors off \([^\n]*\); z = (-?[\d.]+) m",
+                                         sitl_output)]
+
+
 # ---- the end-to-end flight ------------------------------------------------------------------
 
 def test_fly_flies_and_logs_a_lemniscate_against_the_sitl(tmp_path):
@@ -96,10 +103,11 @@ def test_fly_flies_and_logs_a_lemniscate_against_the_sitl(tmp_path):
                                  timeout=40)
         assert listing.returncode == 0, listing.stdout + listing.stderr
         code, out = run_fly(sitl.uri, tmp_path, "--period", "6", "--set", "eps1=0.06",
-                            "--preset", "crazyflie", *FAST[:-1], timeout_s=70)
+                            "--preset", "crazyflie", *ONBOARD, *FAST[:-1], timeout_s=70)
         sitl_out = sitl.stop()
     assert code == 0, out + "\n--- sitl ---\n" + sitl_out
-    assert "hgdo.preset = 1" in out and "hgdo.eps1 = 0.0599999" in out
+    # values as a person reads them: enumerations by name, float32 at its shortest, units
+    assert "hgdo.preset = crazyflie (1)" in out and "hgdo.eps1 = 0.06 s" in out
     # the RMS table, as hgdo-sim prints it: a 6 s figure of eight of 0.5 m is tracked to a few
     # centimetres (period 6 s: up to 1 m/s), height to millimetres
     x, y, z, phi, theta, psi = rms_row(out)
@@ -133,15 +141,17 @@ def test_rejected_parameter_ends_the_run_before_arming(tmp_path):
         code2, out2 = run_fly(sitl.uri, tmp_path, "--set", "noSuchParam=1", *FAST)
         sitl_out = sitl.stop()
     assert code == 2, out
-    assert "hgdo.eps1: rejected by the controller" in out and "not flying" in out
+    # found by the host's run of the adapter's parameter check, before anything is written
+    assert "hgdo.eps1: -1.0 would be rejected by the controller's parameter check" in out
+    assert "not flying" in out
     assert code2 == 2 and "not in the Crazyflie's parameter table" in out2
-    assert "hgdo: parameter write rejected" in sitl_out
+    assert "hgdo: parameter write rejected" not in sitl_out
     assert "arming request" not in sitl_out and "motors on" not in sitl_out
 
 
 def test_ctrl_c_in_flight_lands_and_stops_the_motors(tmp_path):
     with SitlProcess() as sitl:
-        fly = FlyProcess(fly_cmd(sitl.uri, tmp_path, "--period", "8", *FAST))
+        fly = FlyProcess(fly_cmd(sitl.uri, tmp_path, "--period", "8", *ONBOARD, *FAST))
         assert fly.wait_for(r"trajectory uploaded", 40), "\n".join(fly.lines)
         time.sleep(1.0)
         fly.proc.send_signal(signal.SIGINT)
@@ -157,17 +167,190 @@ def test_ctrl_c_in_flight_lands_and_stops_the_motors(tmp_path):
 
 def test_link_drop_mid_flight_stops_the_motors(tmp_path):
     with SitlProcess("--fault-link-drop-after", "3.5") as sitl:
-        code, out = run_fly(sitl.uri, tmp_path, "--period", "8", *FAST)
+        code, out = run_fly(sitl.uri, tmp_path, "--period", "8", *ONBOARD, *FAST)
         stopped = sitl.wait_for(r"motors off \(supervisor: Exception, free fall\)", 5.0)
         sitl_out = sitl.stop()
     assert code == 3, out
-    assert "link lost" in out and "emergency-stop watchdog stops the motors" in out
+    assert "link lost" in out and "emergency-stop watchdog stopped the motors" in out
     assert stopped is not None, sitl_out
     # the watchdog fires 1 s (+ one 25 Hz supervisor period) after the last message
     drop = float(re.search(r"\[t=\s*([\d.]+)\] fault: link dropped", sitl_out).group(1))
     off = float(re.search(r"\[t=\s*([\d.]+)\] motors off \(supervisor", sitl_out).group(1))
     assert 0.9 < off - drop < 1.3, sitl_out
     assert sitl_out.rstrip().splitlines()[-1].count("motors off") == 1
+
+
+def test_an_abort_lands_before_the_motors_stop(tmp_path):
+    # issue 10, item 1: a push of 0.12 N (4 m/s^2 on 29 g) with the observer off leaves SMC
+    # about 0.8 m downwind, beyond --max-error 0.5 m: the abort must land, not cut
+    with SitlProcess("--force", "0.12,0,0") as sitl:
+        code, out = run_fly(sitl.uri, tmp_path, "--scenario", "hover", "--duration", "5",
+                            "--set", "observer=off", *FAST)
+        sitl_out = sitl.stop()
+    assert code == 1, out
+    assert re.search(r"aborted: tracking error 0\.\d+ m > --max-error 0.5 m; landing", out), out
+    assert "landed, motors off" in out and "landing failed" not in out, out
+    # the motors stopped once, on the ground (5 cm: the landing criterion), by our stop
+    # setpoint, not by the supervisor
+    assert motors_off_z(sitl_out) and motors_off_z(sitl_out)[0] < 0.05, sitl_out
+    assert "motors off (controller output zero" in sitl_out, sitl_out
+    assert "free fall" not in sitl_out and "Locked" not in sitl_out, sitl_out
+
+
+def test_two_flights_in_a_row_without_restarting_the_vehicle(tmp_path):
+    # issue 10, item 4: no emergency-stop watchdog on streamed flights, so a normal landing
+    # leaves the vehicle ready (the firmware's watchdog, once fed, locks it when it expires)
+    with SitlProcess() as sitl:
+        code1, out1 = run_fly(sitl.uri, tmp_path, "--scenario", "hover", "--duration", "3",
+                              *FAST, timeout_s=70)
+        code2, out2 = run_fly(sitl.uri, tmp_path, "--scenario", "hover", "--duration", "2",
+                              *FAST, timeout_s=70)
+        sitl_out = sitl.stop()
+    assert code1 == 0, out1 + "\n--- sitl ---\n" + sitl_out
+    assert code2 == 0, out2 + "\n--- sitl ---\n" + sitl_out
+    assert "Locked" not in sitl_out and "free fall" not in sitl_out, sitl_out
+    assert "emergency-stop watchdog" not in sitl_out
+    assert sitl_out.count("motors on") == 2 and len(motors_off_z(sitl_out)) == 2, sitl_out
+    assert max(motors_off_z(sitl_out)) < 0.05, sitl_out
+    with open(tmp_path / "out" / "flight.csv") as f:      # the second flight's log
+        rows = list(csv.DictReader(f))
+    held = [r for r in rows if r["phase"] == "hold"]
+    # it hovered at 0.5 m (the take-off's end still settling: the median, 2 cm)
+    assert len(held) > 150
+    assert abs(np.median([float(r["stateEstimate.z"]) for r in held]) - 0.5) < 0.02
+
+
+def test_a_link_lost_in_a_streamed_flight_still_stops_the_vehicle(tmp_path):
+    # both ways lost: nothing hgdo-fly sends arrives; the commander watchdog levels the
+    # vehicle after 0.5 s and stops it 2 s after the last setpoint
+    with SitlProcess("--fault-link-drop-after", "3") as sitl:
+        code, out = run_fly(sitl.uri, tmp_path, "--scenario", "hover", "--duration", "8",
+                            *FAST)
+        stopped = sitl.wait_for(r"motors off \(supervisor: Exception, free fall\)", 5.0)
+        sitl_out = sitl.stop()
+    assert code == 3 and "link lost" in out, out
+    assert stopped is not None, sitl_out
+    drop = float(re.search(r"\[t=\s*([\d.]+)\] fault: link dropped", sitl_out).group(1))
+    off = float(re.search(r"\[t=\s*([\d.]+)\] motors off \(supervisor", sitl_out).group(1))
+    # 2 s of setpoint age + one 25 Hz supervisor period (+ a few ms of a loaded machine)
+    assert 1.95 < off - drop < 2.3, sitl_out
+    assert "Warning, level out" in sitl_out
+
+
+@pytest.mark.parametrize("commander", ["stream", "onboard"])
+def test_link_loss_lands(tmp_path, commander):
+    # issue 10, item 3: only the way back is lost (hgdo-fly hears nothing, the vehicle still
+    # hears it): hgdo-fly lands blind and then stops streaming without a stop setpoint or
+    # cflib's zero RPYT, so the motors stop on the ground, not in the air
+    with SitlProcess("--fault-downlink-drop-after", "2.5") as sitl:
+        code, out = run_fly(sitl.uri, tmp_path, "--scenario", "hover", "--duration", "8",
+                            "--commander", commander, *FAST)
+        sitl.wait_for(r"motors off", 5.0)
+        sitl_out = sitl.stop()
+    assert code == 3, out
+    assert "link lost" in out and "landing blind" in out and "landing sent" in out, out
+    heights = motors_off_z(sitl_out)
+    assert heights and heights[0] < 0.05, sitl_out       # the first stop is on the ground
+    landing = sitl_out.split("fault: downlink dropped")[1]
+    if commander == "onboard":
+        assert re.search(r"hl: land to 0.00 m", landing), sitl_out
+
+
+def test_a_bad_parameter_file_writes_nothing(tmp_path):
+    # issue 10, item 5: the whole file is checked (names against the TOC, types, the core's
+    # parameter check on the host) before the first write
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("preset: crazyflie\neps1: 5e-2\nobserver: eso\nepss2: 0.01\n")
+    invalid = tmp_path / "invalid.json"
+    invalid.write_text('{"preset": "crazyflie", "eps1": 0.05, "mass": -1}')
+    good = tmp_path / "good.yaml"
+    good.write_text("hgdo:\n  eps1: 5e-2\n  observer: eso\n")
+    with SitlProcess("--verbose") as sitl:
+        code1, out1 = run_fly(sitl.uri, tmp_path, "--params", str(typo), *FAST)
+        code2, out2 = run_fly(sitl.uri, tmp_path, "--params", str(invalid), *FAST)
+        before_good = len(sitl.output().splitlines())
+        listing = subprocess.run([sys.executable, "-m", "hgdo.fly", "params", "set", "--file",
+                                  str(good), "--uri", sitl.uri, "--cache", ""],
+                                 capture_output=True, text=True, timeout=40)
+        sitl_out = sitl.stop()
+    assert code1 == 2 and "hgdo.epss2: not in the Crazyflie's parameter table" in out1, out1
+    assert code2 == 2 and "hgdo.mass: -1" in out2 and "checked on the host" in out2, out2
+    writes_before = [line for line in sitl_out.splitlines()[:before_good]
+                     if "param hgdo." in line]
+    assert writes_before == [], sitl_out          # nothing written by either bad file
+    assert "arming request" not in sitl_out and not (tmp_path / "out").exists()
+    # the good file: 5e-2 is a number, observer by name
+    assert listing.returncode == 0, listing.stdout + listing.stderr
+    assert "hgdo.eps1 = 0.05 s" in listing.stdout and "hgdo.observer = eso (4)" in \
+        listing.stdout, listing.stdout
+
+
+def test_refused_flights_fly_nothing_and_leave_no_results(tmp_path):
+    with SitlProcess("--verbose") as sitl:
+        code1, out1 = run_fly(sitl.uri, tmp_path, "--min-vbat", "4.2", *FAST)
+        code2, out2 = run_fly(sitl.uri, tmp_path, "--preset", "paper", *FAST)
+        sitl_out = sitl.stop()
+    assert code1 == 2 and "battery at 4.00 V, below --min-vbat 4.2 V" in out1, out1
+    assert code2 == 2 and "refusing to fly the paper preset" in out2, out2
+    assert "param hgdo.preset" not in sitl_out            # refused before writing it
+    assert "arming request" not in sitl_out and "motors on" not in sitl_out
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--height", "5"], "--height 5 m is above the room limit --max-height 1.5 m"),
+    (["--size", "2"], "--size 2 m is above the room limit --max-size 1 m"),
+    (["--period", "3"], "the lemniscate reaches 2.34 m/s, above the room limit --max-speed"),
+    (["--height", "1.2", "--takeoff-time", "1"], "the take-off reaches 2.25 m/s"),
+    (["--height", "nan"], "--height must be a positive number"),
+    (["--out", "/proc/version/x"], "--out /proc/version/x: /proc/version is a file"),
+    (["--out", "/proc/hgdo"], "--out /proc/hgdo: cannot write in /proc"),
+])
+def test_flight_requests_beyond_the_room_or_unwritable_out_are_refused(capsys, argv, message):
+    # checked before anything connects (the URI is a dead port)
+    from hgdo import fly
+    with pytest.raises(SystemExit) as exc:
+        fly.fly_main(["--uri", "udp://127.0.0.1:9", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+    # and the limits can be raised explicitly
+    if argv[0] == "--height" and argv[1] == "5":
+        with pytest.raises(SystemExit) as exc:
+            fly.fly_main(["--uri", "udp://127.0.0.1:9", "--height", "5", "--max-height", "6",
+                          "--takeoff-time", "8", "--land-time", "8", "--no-plot",
+                          "--out", "/proc/hgdo"])
+        assert "room limit" not in capsys.readouterr().err
+
+
+def test_parameter_files_parse_numbers_enums_and_report_the_line(tmp_path):
+    from hgdo.fly import load_param_file
+    f = tmp_path / "p.yaml"
+    f.write_text("eps1: 5e-2\ndhat1Max: 1e30\nobserver: eso\npreset: crazyflie\n"
+                 "stabilizer:\n  controller: 6\n")
+    assert load_param_file(f) == [("hgdo.preset", 1), ("hgdo.eps1", 0.05),
+                                  ("hgdo.dhat1Max", 1e30), ("hgdo.observer", 4),
+                                  ("stabilizer.controller", 6)]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("eps1: 0.05\neps2: [0.01\n")
+    with pytest.raises(ValueError, match=r"bad.yaml:\d+: not valid YAML"):
+        load_param_file(bad)
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text('{"eps1": 0.05,}')
+    with pytest.raises(ValueError, match=r"bad.json: not valid JSON"):
+        load_param_file(bad_json)
+    unknown = tmp_path / "unknown.yaml"
+    unknown.write_text("observer: kalman\n")
+    with pytest.raises(ValueError, match=r"hgdo.observer: one of \['eso', 'hgdo'"):
+        load_param_file(unknown)
+
+
+def test_no_crazyradio_is_one_line(tmp_path):
+    code, out = run_fly("radio://0/80/2M/E7E7E7E7E7", tmp_path, "--connect-timeout", "3",
+                        *FAST)
+    assert code == 2 and "Traceback" not in out, out
+    assert "cannot connect to radio://0/80/2M/E7E7E7E7E7" in out or "no answer" in out, out
+    assert not (tmp_path / "out").exists()
 
 
 def test_missing_controller_and_silent_link_are_reported(tmp_path):
@@ -192,15 +375,18 @@ def test_params_commands_list_set_and_store(tmp_path):
             return p.returncode, p.stdout + p.stderr
 
         code, out = params("list")
-        assert code == 0 and re.search(r"hgdo.eps1\s+float\s+RW\s+yes", out), out
+        assert code == 0 and re.search(r"hgdo.eps1\s+0.06 s\s+float\s+RW\s+yes", out), out
+        assert re.search(r"hgdo.observer\s+hgdo \(1\)\s+uint8_t", out), out
+        assert not re.search(r"\d\.\d{9}", out), out        # no raw float32 reprs
         code, out = params("set", "eps2=0.012", "--store")
-        assert code == 0 and "hgdo.eps2 = 0.0120000001" in out and "hgdo.eps2: stored" in out, out
+        assert code == 0 and "hgdo.eps2 = 0.012 s" in out and "hgdo.eps2: stored" in out, out
         code, out = params("state", "eps2")
-        assert code == 0 and "hgdo.eps2: stored 0.0120000001" in out, out
+        assert code == 0 and "hgdo.eps2: stored 0.012 s" in out, out
         code, out = params("get", "eps2")
-        assert code == 0 and "hgdo.eps2 = 0.0120000001" in out, out
+        assert code == 0 and "hgdo.eps2 = 0.012 s" in out, out
         code, out = params("set", "mass=-1")
         assert code == 2 and "rejected by the controller" in out, out
+        assert "Traceback" not in out
 
 
 # ---- the trajectory hgdo-fly uploads is the lemniscate (no network) ----------------------------

@@ -281,35 +281,52 @@ def _drain(q, seconds):
     return got
 
 
+def _until_vehicle_ms(q, until_ms, timeout_s=30.0):
+    """Log rows from ``q`` until one is stamped at or after ``until_ms`` on the vehicle's
+    clock: the phases of a test flight follow simulated time, so a loaded machine that makes
+    the SITL lag (or slip) cannot shift them."""
+    rows = []
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            ts, data = q.get(timeout=0.5)
+        except queue.Empty:
+            continue
+        rows.append((ts, data))
+        if ts >= until_ms:
+            return rows
+    raise TimeoutError(f"vehicle clock did not reach {until_ms} ms in {timeout_s} s")
+
+
 def test_parameters_written_over_crtp_change_the_simulated_controller():
     # A constant push along x: with HGDO the vehicle holds its setpoint, with the observer
     # switched off (hgdo.observer = 0, written in flight) it drifts downwind towards the SMC
     # offset x - x_d = d / (lambda L') (86 mm with the crazyflie preset in hgdo.sim; about
-    # 70 mm 4 s after the switch).
+    # 70 mm 4 s after the switch). Every phase is timed on the vehicle's clock (log stamps).
     with SitlProcess("--force", "0.01,0,0") as sitl:
         link = _link(sitl)
         try:
             from hgdo.crazyflie_link import float32
             assert float(link.read_param("hgdo.eps1")) > 0          # the preset's value
-            assert link.write_param("hgdo.eps1", 0.05) == str(float32(0.05))
-            time.sleep(0.01)          # one controller step applies it (else the next write
-            #                           and this one are judged together, as on the vehicle)
-            assert float(link.read_param("hgdo.eps1")) == float32(0.05)
-            link.write_param("hgdo.eps1", -1.0)           # invalid: the adapter rejects it
-            time.sleep(0.05)
-            assert float(link.read_param("hgdo.eps1")) == float32(0.05)
             q = _collect(link, ["stateEstimate.x", "ctrltarget.x", "hgdo.d1x",
                                 "hgdo.nRejPar"])
-            assert _drain(q, 0.2)[-1][1]["hgdo.nRejPar"] == 1
+            assert link.write_param("hgdo.eps1", 0.05) == str(float32(0.05))
+            now = _until_vehicle_ms(q, 0)[-1][0]
+            _until_vehicle_ms(q, now + 20)     # a controller step applies it
+            assert float(link.read_param("hgdo.eps1")) == float32(0.05)
+            link.write_param("hgdo.eps1", -1.0)           # invalid: the adapter rejects it
+            now = _until_vehicle_ms(q, 0)[-1][0]
+            assert _until_vehicle_ms(q, now + 50)[-1][1]["hgdo.nRejPar"] == 1
+            assert float(link.read_param("hgdo.eps1")) == float32(0.05)
             link.arm(True)
             link.takeoff(0.5, 1.5)
-            time.sleep(4.5)
-            hgdo = _drain(q, 0.5)
+            t0 = _until_vehicle_ms(q, 0)[-1][0]
+            hgdo = [r for r in _until_vehicle_ms(q, t0 + 5000) if r[0] >= t0 + 4500]
             link.write_param("hgdo.observer", 0)
-            time.sleep(4.0)
-            smc = _drain(q, 0.5)
+            t1 = _until_vehicle_ms(q, 0)[-1][0]
+            smc = [r for r in _until_vehicle_ms(q, t1 + 4500) if r[0] >= t1 + 4000]
             link.land(0.0, 1.5)
-            time.sleep(1.8)
+            _until_vehicle_ms(q, t1 + 4500 + 1800)
             link.hl_stop()
         finally:
             link.close()
@@ -319,6 +336,7 @@ def test_parameters_written_over_crtp_change_the_simulated_controller():
     def mean(rows, key):
         return sum(d[key] for _, d in rows) / len(rows)
 
+    assert len(hgdo) >= 45 and len(smc) >= 45             # 0.5 s windows at 100 Hz
     err_hgdo = mean(hgdo, "stateEstimate.x") - mean(hgdo, "ctrltarget.x")
     err_smc = mean(smc, "stateEstimate.x") - mean(smc, "ctrltarget.x")
     assert abs(err_hgdo) < 0.015, out
@@ -327,29 +345,31 @@ def test_parameters_written_over_crtp_change_the_simulated_controller():
 
 
 def test_logs_arrive_at_the_requested_rate():
+    # rates on the vehicle's clock (the log stamps), not the wall clock: a loaded machine
+    # that makes the SITL lag stretches both blocks alike
     with SitlProcess("--noise", "none") as sitl:
         link = _link(sitl)
         try:
             fast = _collect(link, ["hgdo.cyc", "hgdo.cycMax", "hgdo.cycMean",
                                    "stateEstimate.z"], period_ms=10)
             slow = _collect(link, ["supervisor.info"], period_ms=100)
-            t0 = time.monotonic()
-            got_fast, got_slow = _drain(fast, 2.0), []
-            while True:
-                try:
-                    got_slow.append(slow.get_nowait())
-                except queue.Empty:
-                    break
-            wall = time.monotonic() - t0
+            start = _until_vehicle_ms(fast, 0)[-1][0]
+            got_fast = _until_vehicle_ms(fast, start + 2000)
+            got_slow = _until_vehicle_ms(slow, start + 2000)
         finally:
             link.close()
     stamps = [ts for ts, _ in got_fast]
     gaps = [b - a for a, b in zip(stamps, stamps[1:])]
-    # the vehicle's clock says every 10 ms exactly (a packet lost on the way shows as 20)
-    assert sum(g == 10 for g in gaps) >= 0.95 * len(gaps)
-    # and they arrive in real time (a loaded CI machine may lag by a few percent)
-    assert len(got_fast) >= 0.8 * wall * 100
-    assert 0.8 * wall * 10 <= len(got_slow) <= 1.2 * wall * 10 + 1
+    # every 10 ms exactly (a packet lost on the way would show as 20)
+    assert sum(g == 10 for g in gaps) >= 0.95 * len(gaps), gaps
+    slow_stamps = [ts for ts, _ in got_slow]
+    slow_gaps = [b - a for a, b in zip(slow_stamps, slow_stamps[1:])]
+    assert len(slow_gaps) >= 15 and sum(g == 100 for g in slow_gaps) >= 0.95 * len(slow_gaps)
+    # over the same stretch of vehicle time, ten fast packets per slow one (5 %: packets
+    # lost on the way)
+    a, b = max(slow_stamps[0], stamps[0]), min(slow_stamps[-1], stamps[-1])
+    in_span = sum(a <= ts <= b for ts in stamps)
+    assert abs(in_span - ((b - a) // 10 + 1)) <= 0.05 * in_span, (in_span, a, b)
     assert all(d["hgdo.cyc"] > 0 for _, d in got_fast)   # the cycle counter runs on the host
 
 
@@ -390,3 +410,123 @@ def test_the_sitl_also_runs_in_a_thread_of_the_test_process():
     assert not sitl.thread.is_alive()
     assert any("listening on" in line for line in lines)
     assert any(line.startswith("[t=") and "stopped:" in line for line in lines)
+
+
+# ---- in the test process: decoding, argument checks, handler errors, overruns ----------
+
+def _compress_quaternion(q):
+    """The full-state packet's 32-bit quaternion, written from its description (largest
+    component's index in the top two bits, the others as sign + 9-bit magnitude of
+    |q|/sqrt(2), signs folded so that the largest is positive)."""
+    largest = max(range(4), key=lambda i: abs(q[i]))
+    negate = q[largest] < 0
+    packed = largest
+    for i in range(4):
+        if i != largest:
+            sign = (q[i] < 0) ^ negate
+            magnitude = int(511 * abs(q[i]) / 0.7071067811865476 + 0.5)
+            packed = (packed << 10) | (sign << 9) | magnitude
+    return packed
+
+
+def test_full_state_setpoints_decode_as_the_firmware():
+    import math
+    from hgdo.sitl import Sitl
+    sitl = Sitl("127.0.0.1", 0, emit=lambda line: None, noise=None)
+    try:
+        v, lib = sitl.vehicle, sitl.vehicle.lib
+        yaw = math.radians(30.0)
+        q = (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+        body = struct.pack("<9hI3h", 120, -340, 500, 250, -125, 10, 1500, -2000, 30,
+                           _compress_quaternion(q), 100, -200, 300)
+        sitl._port_generic(0, bytes([6]) + body)
+        sp = v.commander_sp
+        # millimetres (per second, per second squared) to SI, in float32
+        assert (sp.position.x, sp.position.y, sp.position.z) == pytest.approx(
+            (0.12, -0.34, 0.5), abs=1e-7)
+        assert (sp.velocity.x, sp.velocity.y, sp.velocity.z) == pytest.approx(
+            (0.25, -0.125, 0.01), abs=1e-7)
+        assert (sp.acceleration.x, sp.acceleration.y, sp.acceleration.z) == pytest.approx(
+            (1.5, -2.0, 0.03), abs=1e-7)
+        # milliradians/s to deg/s
+        assert sp.attitudeRate.roll == pytest.approx(math.degrees(0.1), rel=1e-6)
+        assert sp.attitudeRate.yaw == pytest.approx(math.degrees(0.3), rel=1e-6)
+        # 9-bit components: each within 0.71/511
+        got = (sp.attitudeQuaternion.x, sp.attitudeQuaternion.y, sp.attitudeQuaternion.z,
+               sp.attitudeQuaternion.w)
+        assert got == pytest.approx(q, abs=0.0015)
+        m = sp.mode
+        assert (m.x, m.y, m.z, m.quat) == (lib.modeAbs,) * 4
+        assert (m.roll, m.pitch, m.yaw) == (lib.modeDisable,) * 3
+        # a wrong size is dropped (the firmware asserts), not taken as a stop
+        before = sitl.stats["dropped"]
+        sitl._port_generic(0, bytes([6]) + body[:-1])
+        assert sitl.stats["dropped"] == before + 1
+        assert v.commander_sp.position.z == pytest.approx(0.5)
+    finally:
+        sitl.sock.close()
+
+
+@pytest.mark.parametrize("command, args, what", [
+    (9, struct.pack("<Bf?f?f", 0, 0.5, False, 0.0, False, 1.4e-45), "velocity denormal"),
+    (7, struct.pack("<Bff?f", 0, 0.5, float("-inf"), False, 2.0), "yaw -Inf"),
+    (8, struct.pack("<Bff?f", 0, 0.0, float("nan"), False, 2.0), "land, yaw NaN"),
+    (1, struct.pack("<Bff", 0, 0.5, float("inf")), "duration Inf"),
+    (4, struct.pack("<BBfffff", 0, 0, 1e-40, 0.0, 0.5, 0.0, 2.0), "go_to x denormal"),
+    (10, struct.pack("<Bf?f?f", 0, 0.0, False, 0.0, False, 1e-30), "plan of 1e29 s"),
+])
+def test_high_level_commands_with_unusable_arguments_answer_einval(command, args, what):
+    import errno
+    from hgdo.crtp_planner import HighLevelCommander
+    hl = HighLevelCommander()
+    reply = hl.handle(bytes([command]) + args, 1.0)
+    assert reply[0] == command and reply[3] == errno.EINVAL, what
+    assert hl.planner.is_disabled() or hl.planner.is_stopped()    # nothing planned
+    ok = hl.handle(bytes([1]) + struct.pack("<Bff", 0, 0.5, 2.0), 1.0)   # a usable one plans
+    assert ok[3] == 0 and not hl.planner.is_stopped()
+
+
+def test_a_handler_exception_answers_the_client():
+    import errno
+    from hgdo.sitl import PORT_SETPOINT_HL, Sitl
+    lines = []
+    sitl = Sitl("127.0.0.1", 0, emit=lines.append, noise=None)
+    sent = []
+    try:
+        sitl.send = lambda port, channel, data=b"": sent.append((port, channel, bytes(data)))
+
+        def broken(data, t):
+            raise OverflowError("a bug")
+
+        sitl.vehicle.hl.handle = broken
+        sitl._port_hl(0, bytes([1, 0, 0, 0]))
+    finally:
+        sitl.sock.close()
+    assert sent == [(PORT_SETPOINT_HL, 0, bytes([1, 0, 0, errno.EIO]))]
+    assert sitl.stats["errors"] == 1
+    assert any("error handling high-level command" in line and "OverflowError" in line
+               for line in lines)
+
+
+def test_loop_overruns_are_reported_as_they_happen():
+    from hgdo.sitl import Sitl
+    lines = []
+    sitl = Sitl("127.0.0.1", 0, emit=lines.append, noise=None)
+    tick = sitl._tick
+    count = [0]
+
+    def slow_tick():
+        count[0] += 1
+        if count[0] == 200:
+            time.sleep(0.06)          # one 60 ms stall: the loop is 60 ms behind
+        tick()
+
+    sitl._tick = slow_tick
+    with sitl:
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and not any("overrun" in x for x in lines):
+            time.sleep(0.05)
+        seen_while_running = any("overrun" in x for x in lines)
+    assert seen_while_running, lines
+    line = next(x for x in lines if "overrun" in x)
+    assert re.search(r"overrun: the 1 kHz loop is \d+ ms behind real time", line), line

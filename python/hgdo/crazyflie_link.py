@@ -169,7 +169,8 @@ class CrazyflieLink:
             fully.set()
 
         def on_failed(uri, msg):
-            failure.append(str(msg).strip().splitlines()[0] if str(msg).strip() else "failed")
+            first = str(msg).strip().splitlines()[0] if str(msg).strip() else "failed"
+            failure.append(first.replace("Couldn't load link driver: ", ""))
             connected.set()
             fully.set()
 
@@ -178,7 +179,15 @@ class CrazyflieLink:
         cf.connection_failed.add_callback(on_failed)
         cf.connection_lost.add_callback(self._on_lost)
         deadline = time.monotonic() + timeout_s
-        cf.open_link(self.uri)
+        # cflib logs a missing Crazyradio (or any driver failure) as a 25-line traceback
+        # before connection_failed reaches us; we say it in one line below instead
+        driver_log = logging.getLogger("cflib.crazyflie")
+        level = driver_log.level
+        driver_log.setLevel(logging.CRITICAL)
+        try:
+            cf.open_link(self.uri)
+        finally:
+            driver_log.setLevel(level)
         ok = connected.wait(max(0.0, deadline - time.monotonic()))
         if ok and not failure:
             ok = fully.wait(max(0.0, deadline - time.monotonic()))
@@ -222,10 +231,14 @@ class CrazyflieLink:
                 cb(reason)
 
     def close(self) -> None:
-        """Stop logging and close the link (cflib sends a zero RPYT setpoint on close)."""
+        """Stop logging and close the link, without the zero RPYT setpoint cflib's
+        ``close_link`` sends first: in the air that setpoint stops the motors (a best-effort
+        landing after a link loss would end in a cut), and on the ground it would outrank the
+        high-level commander of the next session."""
         if self.cf is None:
             return
         self._closing = True
+        commander = self.cf.commander
         try:
             for conf in self._log_configs:
                 try:
@@ -233,9 +246,12 @@ class CrazyflieLink:
                 except Exception:
                     pass
             self._log_configs = []
+            commander.send_setpoint = lambda *args, **kwargs: None
             self.cf.close_link()
         except Exception:
             pass
+        finally:
+            commander.__dict__.pop("send_setpoint", None)
 
     @property
     def protocol_version(self) -> int:
@@ -489,6 +505,19 @@ class CrazyflieLink:
     # ---- streamed setpoints -----------------------------------------------------------------
     def send_position(self, x: float, y: float, z: float, yaw_deg: float = 0.0) -> None:
         self.cf.commander.send_position_setpoint(x, y, z, yaw_deg)
+
+    def send_full_state(self, position, velocity, acceleration, yaw_rad: float = 0.0) -> None:
+        """A full-state setpoint: position [m], velocity [m/s] and acceleration [m/s^2] as
+        feed-forward, the attitude a yaw-only quaternion. Raises ValueError for a value the
+        packet's int16 millimetre fields cannot carry (|v| > 32.7) or a non-finite one."""
+        values = [float(v) for v in (*position, *velocity, *acceleration)]
+        if not all(math.isfinite(v) and abs(v) < 32.7 for v in values) or \
+                not math.isfinite(yaw_rad):
+            raise ValueError(f"full-state setpoint out of range: {values}, yaw {yaw_rad}")
+        half = 0.5 * float(yaw_rad)
+        quaternion = (0.0, 0.0, math.sin(half), math.cos(half))      # x, y, z, w
+        self.cf.commander.send_full_state_setpoint(values[0:3], values[3:6], values[6:9],
+                                                   quaternion, 0.0, 0.0, 0.0)
 
     def send_stop(self) -> None:
         """The stop setpoint: motors off now (streamed-setpoint priority)."""

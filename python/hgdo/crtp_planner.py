@@ -65,6 +65,16 @@ TRAJECTORY_LOCATION_MEM = 1
 TRAJECTORY_TYPE_POLY4D = 0
 TRAJECTORY_TYPE_POLY4D_COMPRESSED = 1
 
+FLOAT32_MIN_NORMAL = 1.1754944e-38
+MAX_PLAN_DURATION_S = 1e6          # a velocity of 1e-30 m/s would otherwise plan for 1e29 s
+
+
+def usable_float(value: float) -> bool:
+    """Finite and not a float32 denormal: what the SITL plans with (the firmware would plan
+    with anything; it answers EINVAL here instead, see hgdo.sitl)."""
+    return math.isfinite(value) and (value == 0.0 or abs(value) >= FLOAT32_MIN_NORMAL)
+
+
 # packed argument layouts after the command byte (little endian, as the firmware's structs)
 _LAYOUTS = {
     COMMAND_SET_GROUP_MASK: "<B",
@@ -425,6 +435,8 @@ class HighLevelCommander:
         if command not in _LAYOUTS:
             return errno.ENOEXEC
         a = self._args(command, args)
+        if not all(usable_float(v) for v in a if isinstance(v, float)):
+            return errno.EINVAL                          # NaN, Inf or a float32 denormal
         if command == COMMAND_SET_GROUP_MASK:
             self.group_mask = a[0]
             return 0
@@ -465,6 +477,8 @@ class HighLevelCommander:
                 height += self.pos[2]
             velocity = velocity if velocity > 0 else self.takeoff_velocity
             duration = abs(height - self.pos[2]) / velocity
+            if not duration <= MAX_PLAN_DURATION_S:
+                return errno.EINVAL
         if not self.is_in_group(mask):
             return 0
         if not (math.isfinite(height) and math.isfinite(duration) and duration > 0):
@@ -489,6 +503,8 @@ class HighLevelCommander:
                 height = self.pos[2] - height
             velocity = velocity if velocity > 0 else self.land_velocity
             duration = abs(height - self.pos[2]) / velocity
+            if not duration <= MAX_PLAN_DURATION_S:
+                return errno.EINVAL
         if not self.is_in_group(mask):
             return 0
         if not (math.isfinite(height) and math.isfinite(duration) and duration > 0):

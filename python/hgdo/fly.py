@@ -45,7 +45,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .crtp_planner import PP_SIZE, hermite7, poly_eval
-from .params import PRESETS
+from .params import OBSERVERS, PRESETS
 
 PROG = "hgdo-fly"
 EXIT_OK, EXIT_FLIGHT_ERROR, EXIT_NOT_FLOWN, EXIT_LINK_LOST, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -65,6 +65,8 @@ LOG_BLOCKS: Tuple[Tuple[str, Tuple[str, ...]], ...] = (
                 "hgdo.nUnsup")),
 )
 LOG_PERIOD_MS = 10
+# defaults that suit a room; --max-height/--max-speed/--max-size raise them explicitly
+ROOM_LIMITS = {"height": 1.5, "speed": 1.5, "size": 1.0}
 
 
 def say(message: str) -> None:
@@ -187,14 +189,34 @@ class Lemniscate:
 
 # ---- parameters --------------------------------------------------------------------------
 
-def _preset_value(value) -> int:
-    if isinstance(value, str) and value in PRESETS:
-        return PRESETS[value]
+# enumerations of the hgdo group by name (as hgdo.params names them), and units for listings
+ENUMS: Dict[str, Dict[str, int]] = {
+    "hgdo.preset": dict(PRESETS),
+    "hgdo.observer": dict(OBSERVERS),
+    "hgdo.outMode": {"force": 0, "force_torque": 1},
+    "hgdo.pos500": {"off": 0, "on": 1},
+}
+UNITS: Dict[str, str] = {
+    "eps1": "s", "eps2": "s", "mu1": "m/s", "mu2": "rad/s", "refWn": "rad/s", "mass": "kg",
+    "motorTau": "s", "tiltMax": "deg", "dhat1Max": "m/s^2", "dhat2Max": "rad/s^2",
+    **{f"lam1{a}": "1/s" for a in "xyz"}, **{f"k1{a}": "m/s^2" for a in "xyz"},
+    **{f"L1{a}": "1/s" for a in "xyz"}, **{f"lam2{a}": "1/s" for a in "rpy"},
+    **{f"k2{a}": "rad/s^2" for a in "rpy"}, **{f"L2{a}": "1/s" for a in "rpy"},
+}
+
+
+def _enum_value(name: str, value):
+    """An enumeration given by name or number, as the integer the firmware stores."""
+    table = ENUMS[name]
+    if isinstance(value, str) and value.strip() in table:
+        return table[value.strip()]
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"preset: one of {sorted(PRESETS)} or a number, got {value!r}") \
+        raise ValueError(f"{name}: one of {sorted(table)} or a number, got {value!r}") \
             from None
+    if not number.is_integer():
+        raise ValueError(f"{name}: one of {sorted(table)} or an integer, got {value!r}")
     return int(number)
 
 
@@ -202,20 +224,66 @@ def _qualify(name: str) -> str:
     return name if "." in name else f"hgdo.{name}"
 
 
+def _typed(full: str, value, where: str):
+    """A file's or --set's value as a number (enumerations by name), or ValueError."""
+    if full in ENUMS:
+        try:
+            return _enum_value(full, value)
+        except ValueError as exc:
+            raise ValueError(f"{where}{exc}") from None
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, (int, float)):
+        return value
+    raise ValueError(f"{where}{full}: expected a number, got {value!r}")
+
+
+def _yaml_loader():
+    """PyYAML's safe loader, but with YAML 1.2 floats: ``5e-2`` and ``1e30`` are numbers
+    (YAML 1.1, PyYAML's default, reads a float without a dot as a string)."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"""^[-+]?(?:(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)
+                       |\.[0-9_]+(?:[eE][-+]?[0-9]+)?)$""", re.X),
+        list("-+0123456789."))
+    return yaml, Loader
+
+
 def load_param_file(path: pathlib.Path) -> List[Tuple[str, object]]:
     """Parameter writes from a YAML or JSON mapping: ``group.name: value``, nested
-    ``group: {name: value}``, or bare ``name: value`` (group ``hgdo``); ``preset`` may be a
-    preset name. The preset, if any, comes first (writing it reloads every tunable)."""
-    text = path.read_text()
+    ``group: {name: value}``, or bare ``name: value`` (group ``hgdo``); enumerations
+    (``preset``, ``observer``, ``outMode``, ``pos500``) may be given by name. The preset, if
+    any, comes first (writing it reloads every tunable). A malformed file raises ValueError
+    naming the file (and the line, for YAML)."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
     if path.suffix.lower() == ".json":
-        data = json.loads(text)
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not valid JSON ({exc})") from None
     else:
         try:
-            import yaml
+            yaml, loader = _yaml_loader()
         except ImportError:
             raise ValueError(f"{path}: reading YAML needs PyYAML (pip install pyyaml), or use "
                              "JSON") from None
-        data = yaml.safe_load(text)
+        try:
+            data = yaml.load(text, Loader=loader)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise ValueError(f"{where}: not valid YAML ({problem})") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping of parameter names to values")
     writes: List[Tuple[str, object]] = []
@@ -226,13 +294,7 @@ def load_param_file(path: pathlib.Path) -> List[Tuple[str, object]]:
                 add(f"{name}.{sub}", v)
             return
         full = _qualify(str(name))
-        if full == "hgdo.preset":
-            value = _preset_value(value)
-        elif isinstance(value, bool):
-            value = int(value)
-        elif not isinstance(value, (int, float)):
-            raise ValueError(f"{path}: {full}: expected a number, got {value!r}")
-        writes.append((full, value))
+        writes.append((full, _typed(full, value, f"{path}: ")))
 
     for key, value in data.items():
         add(key, value)
@@ -245,8 +307,11 @@ def parse_set(text: str) -> Tuple[str, object]:
     name, value = text.split("=", 1)
     name = _qualify(name.strip())
     value = value.strip()
-    if name == "hgdo.preset":
-        return name, _preset_value(value)
+    if name in ENUMS:
+        try:
+            return name, _enum_value(name, value)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
     try:
         number = float(value)
     except ValueError:
@@ -259,11 +324,87 @@ def collect_writes(preset: Optional[str], files: Sequence[pathlib.Path],
                    sets: Sequence[Tuple[str, object]]) -> List[Tuple[str, object]]:
     writes: List[Tuple[str, object]] = []
     if preset is not None:
-        writes.append(("hgdo.preset", _preset_value(preset)))
+        writes.append(("hgdo.preset", PRESETS[preset]))
     for path in files:
         writes.extend(load_param_file(path))
     writes.extend(sets)
     return sorted(writes, key=lambda w: w[0] != "hgdo.preset")
+
+
+def check_writes(link, writes: Sequence[Tuple[str, object]]) -> List[Tuple[str, object]]:
+    """Everything about the writes that can be checked before one is made, so that they are
+    written all or not at all: each name in the Crazyflie's table and writable, each value of
+    its type, and the whole sequence, started from the vehicle's current hgdo values, accepted
+    by the adapter and the core's own parameter check (hgdo_params_check) run here on the host
+    build of the same adapter. Returns the writes as typed values; raises ParamError."""
+    from .crazyflie_link import ParamError, check_value
+    typed = []
+    for name, value in writes:
+        info = link.param_info(name)                 # ParamError if not in the table
+        if info["read_only"]:
+            raise ParamError(name, "read-only")
+        typed.append((name, check_value(info["type"], value, name)))
+    hgdo_writes = [(n, v) for n, v in typed if n.startswith("hgdo.")]
+    if hgdo_writes:
+        current = {n: link.read_param(n) for n in link.param_names("hgdo")}
+        host_check(current, hgdo_writes)
+    return typed
+
+
+def host_check(current: Dict[str, str], writes: Sequence[Tuple[str, object]]) -> None:
+    """Replay ``writes`` on the host build of the adapter, loaded with the vehicle's
+    ``current`` values, one controller step after each as on the vehicle; the first write the
+    adapter rejects (hgdo.nRejPar counts up, or the value does not stay) raises ParamError."""
+    from . import firmware
+    from .crazyflie_link import ParamError, same_value
+    fc = firmware.FirmwareController(preset=None)
+    tick = [1]
+
+    def write(name, value):
+        fc.set_param(name, value)
+        fc.step(tick[0])
+        tick[0] += 1
+
+    def number(name, text):
+        return float(text) if fc.param_info(name)["type"] == "float" else int(float(text))
+
+    # the vehicle's state: its preset (a write reloads every tunable), then its tunables
+    # copied in without notifying and applied together, as they stand on the vehicle
+    if "hgdo.preset" in current:
+        write("hgdo.preset", number("hgdo.preset", current["hgdo.preset"]))
+    tunables = [n for n in current if n != "hgdo.preset" and n in fc.param_names()]
+    for name in tunables:
+        _, entry = fc._param_entry(name)
+        ctype = "float" if fc.param_info(name)["type"] == "float" else \
+            firmware.PARAM_TYPES[entry.type & 0x0F][0]
+        firmware.ffi.cast(f"{ctype} *", entry.address)[0] = number(name, current[name])
+    if tunables:
+        write(tunables[0], number(tunables[0], current[tunables[0]]))    # notifies once
+    rejected = fc.get_log("hgdo.nRejPar")
+    for name, value in writes:
+        if name not in fc.param_names():
+            continue                                  # a newer firmware's name: TOC-checked
+        write(name, value)
+        back = fc.get_param(name)
+        if fc.get_log("hgdo.nRejPar") != rejected or \
+                not same_value(fc.param_info(name)["type"], value, str(back)):
+            raise ParamError(name, f"{value} would be rejected by the controller's parameter "
+                                   "check (checked on the host before writing anything)")
+
+
+def format_param(name: str, value: str) -> str:
+    """A parameter value as a person reads it: float32 at its shortest, enumerations by name,
+    the unit."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if name in ENUMS:
+        names = {v: k for k, v in ENUMS[name].items()}
+        return f"{names.get(int(number), '?')} ({int(number)})"
+    shown = str(np.float32(number)) if not number.is_integer() else str(int(number))
+    unit = UNITS.get(name.split(".", 1)[1] if name.startswith("hgdo.") else "")
+    return f"{shown} {unit}" if unit else shown
 
 
 def write_and_verify(link, name: str, value, settle_s: float = 0.01) -> str:
@@ -305,10 +446,12 @@ class Recorder:
     """Collects the log blocks into 100 Hz rows (one per packet of block 0, with the latest
     values of the other blocks) and appends them to a CSV file as they arrive."""
 
-    def __init__(self, path: pathlib.Path, blocks=LOG_BLOCKS):
+    def __init__(self, blocks=LOG_BLOCKS):
         self.blocks = blocks
         self.names = [n for _, names in blocks for n in names]
-        self.path = path
+        self.path: Optional[pathlib.Path] = None     # rows stay in memory until open()
+        self._file = None
+        self._csv = None
         self.lock = threading.Lock()
         self.latest: Dict[str, float] = {}
         self.block_ts: Dict[int, int] = {}
@@ -318,9 +461,17 @@ class Recorder:
         self.last_rx: Optional[float] = None
         self._ts_offset = 0
         self._ts_last = None
-        self._file = open(path, "w", newline="")
-        self._csv = csv.writer(self._file)
-        self._csv.writerow(["t_ms", "phase"] + self.names)
+
+    def open(self, path: pathlib.Path) -> None:
+        """Start the CSV file (the rows so far, then each as it arrives): only once the flight
+        is accepted, so that a refused flight leaves no results behind."""
+        with self.lock:
+            self.path = path
+            self._file = open(path, "w", newline="")
+            self._csv = csv.writer(self._file)
+            self._csv.writerow(["t_ms", "phase"] + self.names)
+            for row in self.rows:
+                self._csv.writerow([row["t_ms"], row["phase"]] + [row[n] for n in self.names])
 
     def _unwrap(self, ts: int) -> int:
         if self._ts_last is not None and ts + self._ts_offset < self._ts_last - (1 << 23):
@@ -340,7 +491,8 @@ class Recorder:
             row = {"t_ms": t_ms, "phase": self.phase}
             row.update({n: self.latest.get(n, float("nan")) for n in self.names})
             self.rows.append(row)
-            self._csv.writerow([t_ms, self.phase] + [row[n] for n in self.names])
+            if self._csv is not None:
+                self._csv.writerow([t_ms, self.phase] + [row[n] for n in self.names])
 
     def value(self, name: str, default=float("nan")):
         with self.lock:
@@ -352,7 +504,7 @@ class Recorder:
 
     def close(self) -> None:
         with self.lock:
-            if not self._file.closed:
+            if self._file is not None and not self._file.closed:
                 self._file.close()
 
 
@@ -388,7 +540,19 @@ def flight_from_rows(rows: Sequence[dict], t0_ms: int, t1_ms: int):
 # ---- the flight ------------------------------------------------------------------------------
 
 class FlightAbort(Exception):
-    """Something the monitor saw that ends the flight (tracking error, altitude)."""
+    """Something the monitor saw that ends the flight (tracking error): land."""
+
+
+class LandingFailed(Exception):
+    """The landing's own criterion failed (not descending): the one case for a cut."""
+
+
+PROGRESS_EVERY_S = 10.0            # "time left" lines during a flight
+LAND_MARGIN_S = 2.0                # after the planned landing time, to reach the ground
+GROUND_M = 0.05                    # "landed": within this of the take-off height ...
+TOUCH_M = 0.02                     # ... and closer still before the motors stop
+SINK_MPS, SINK_DEPTH_M = 0.1, 0.2  # then the setpoint sinks below the ground, this far
+TOUCH_TIMEOUT_S = 4.0
 
 
 class Flyer:
@@ -398,13 +562,22 @@ class Flyer:
         self.rec = recorder
         self.abort_reason: Optional[str] = None
         self.in_flight = threading.Event()        # between take-off and landed
+        self.landing = False                       # the monitor's aborts no longer apply
         self.armed = False                         # an arming request was sent
         self.watchdog_on = threading.Event()
         self.stop_monitor = threading.Event()
-        self.streaming = args.scenario == "stream"
-        self.stream_sp = None                      # last streamed setpoint (x, y, z)
+        self.streaming = args.commander == "stream"
+        self.full_state = self.streaming           # False: this firmware flies positions only
+        self.sent = 0                              # streamed setpoints
+        # the emergency-stop watchdog, once fed, locks the vehicle whenever it expires
+        # (supervisor.c: it is never disarmed; only the Landed state ignores it, until the
+        # landed timeout): fed only where nothing else stops a vehicle that lost its link,
+        # i.e. high-level-commander flights. Streamed flights have the commander watchdog.
+        self.use_watchdog = not self.streaming and not args.no_link_watchdog
+        self.stream_sp = None                      # last streamed (position, velocity, acc)
         self.home = (0.0, 0.0, 0.0)
         self.window: Optional[Tuple[int, int]] = None   # vehicle ms of the scenario
+        self.progress: Optional[list] = None       # [label, start, total, next report]
         self.monitor = threading.Thread(target=self._monitor, name="hgdo-fly-monitor",
                                         daemon=True)
 
@@ -418,13 +591,14 @@ class Flyer:
             last = self.rec.last_rx
             if last is not None and time.monotonic() - last > self.args.link_timeout:
                 self.link.declare_lost(f"no log data for {self.args.link_timeout:g} s")
-            if self.watchdog_on.is_set() and not self.link.lost.is_set() and k % 2 == 0:
+            if self.watchdog_on.is_set() and k % 2 == 0:
                 try:
                     self.link.emergency_stop_watchdog()
                 except (LinkError, OSError, AttributeError):
                     pass
             position_mode = self.rec.value("hgdo.spKind", 0) == 1   # 1: position setpoint
-            if self.in_flight.is_set() and self.abort_reason is None and position_mode:
+            if self.in_flight.is_set() and self.abort_reason is None and position_mode \
+                    and not self.landing:
                 pos = np.array([self.rec.value(f"stateEstimate.{a}") for a in "xyz"])
                 sp = np.array([self.rec.value(f"ctrltarget.{a}") for a in "xyz"])
                 err = float(np.linalg.norm(pos - sp))
@@ -437,14 +611,16 @@ class Flyer:
                     far_since = None
 
     def wait(self, seconds: float) -> None:
-        """Sleep, but raise at once if the link is lost or the monitor aborts."""
+        """Sleep, but raise at once if the link is lost or (except while landing) the monitor
+        aborts."""
         from .crazyflie_link import LinkLost
         end = time.monotonic() + seconds
         while True:
             if self.link.lost.is_set():
                 raise LinkLost(self.link.lost_reason)
-            if self.abort_reason is not None and self.in_flight.is_set():
+            if self.abort_reason is not None and self.in_flight.is_set() and not self.landing:
                 raise FlightAbort(self.abort_reason)
+            self._report_progress()
             left = end - time.monotonic()
             if left <= 0:
                 return
@@ -457,6 +633,20 @@ class Flyer:
                 return True
             self.wait(0.02)
         return predicate()
+
+    def _start_progress(self, label: str, total_s: float) -> None:
+        now = time.monotonic()
+        self.progress = [label, now, total_s, now + PROGRESS_EVERY_S]
+
+    def _report_progress(self) -> None:
+        if self.progress is None:
+            return
+        label, start, total, due = self.progress
+        now = time.monotonic()
+        if now >= due and now - start < total - 1.0:
+            say(f"{label}: {now - start:.0f} s of {total:.0f} s, {total - (now - start):.0f} s "
+                "left")
+            self.progress[3] = due + PROGRESS_EVERY_S
 
     def z(self) -> float:
         return float(self.rec.value("stateEstimate.z"))
@@ -477,17 +667,49 @@ class Flyer:
                               (BIT_TUMBLED, "tumbled: put it upright")):
                 if bits >> bit & 1:
                     raise LinkError(f"the Crazyflie is {what}")
-        self.home = tuple(float(self.rec.value(f"stateEstimate.{a}")) for a in "xyz")
         if "kalman.resetEstimation" in self.link.param_names("kalman"):
             self.link.write_param("kalman.resetEstimation", 1)     # as cflib's examples
             time.sleep(0.1)
             self.link.write_param("kalman.resetEstimation", 0)
-            self.wait(self.args.estimator_settle)
-            self.home = tuple(float(self.rec.value(f"stateEstimate.{a}")) for a in "xyz")
+            self.wait_for_estimator()
+        self.home = tuple(float(self.rec.value(f"stateEstimate.{a}")) for a in "xyz")
+
+    def wait_for_estimator(self) -> None:
+        """cflib's examples' test: the Kalman filter's position variances, sampled every
+        100 ms, each vary by less than 0.001 over the last 10 samples."""
+        from .crazyflie_link import LinkError
+        names = [f"kalman.var{a}" for a in ("PX", "PY", "PZ")]
+        if not all(n in self.link.log_names("kalman") for n in names):
+            say("no kalman variances in this firmware's log table: waiting 2 s instead")
+            self.wait(2.0)
+            return
+        history: List[Tuple[float, float, float]] = []
+        lock = threading.Lock()
+
+        def on_data(index, ts, data):
+            with lock:
+                history.append(tuple(float(data[n]) for n in names))
+
+        self.link.start_logging([("variance", names)], 100, on_data)
+
+        def settled():
+            with lock:
+                window = history[-10:]
+            return len(window) == 10 and all(
+                max(v[i] for v in window) - min(v[i] for v in window) < 0.001
+                for i in range(3))
+
+        t0 = time.monotonic()
+        if not self.wait_until(settled, self.args.estimator_timeout):
+            raise LinkError(f"the position estimate did not settle within "
+                            f"{self.args.estimator_timeout:g} s (Kalman variances "
+                            f"{history[-1] if history else 'not logged'}): is the positioning "
+                            "system seeing the Crazyflie?")
+        say(f"position estimate settled in {time.monotonic() - t0:.1f} s")
 
     def arm(self) -> None:
         from .crazyflie_link import BIT_CAN_FLY, LinkError
-        if not self.args.no_link_watchdog:
+        if self.use_watchdog:
             self.watchdog_on.set()
         self.armed = True
         self.link.arm(True)
@@ -505,19 +727,18 @@ class Flyer:
         a = self.args
         self.rec.phase = "takeoff"
         self.in_flight.set()
+        x0, y0, z0 = self.home
         if self.streaming:
-            x0, y0, z0 = self.home
-            self._stream_segment(lambda u: (x0, y0, z0 + (a.height - z0) * _smoothstep(u)[1]),
+            self._stream_segment(_ramp((x0, y0, z0), (x0, y0, z0 + a.height), a.takeoff_time),
                                  a.takeoff_time)
-            self._stream_hold((x0, y0, a.height), a.settle)
+            self._stream_hold(a.settle)
         else:
-            # a streamed setpoint outranks the high-level commander until this (and cflib's
-            # close_link sends one: the previous session's goodbye would block the take-off)
+            # a streamed setpoint outranks the high-level commander until this
             self.link.notify_setpoint_stop()
             time.sleep(0.02)
-            self.link.takeoff(a.height + self.home[2], a.takeoff_time)
+            self.link.takeoff(a.height + z0, a.takeoff_time)
             self.wait(a.takeoff_time + a.settle)
-        if self.z() < self.home[2] + 0.5 * a.height:
+        if self.z() < z0 + 0.5 * a.height:
             raise FlightAbort(f"take-off failed: z = {self.z():.2f} m after "
                               f"{a.takeoff_time + a.settle:g} s")
 
@@ -527,62 +748,108 @@ class Flyer:
             self.rec.phase = "hold"
             t0 = self.rec.vehicle_ms()
             self.window = (t0, t0 + int(a.duration * 1000))
+            self._start_progress("hover", a.duration)
             if self.streaming:
-                self._stream_hold(self.stream_sp, a.duration)
+                self._stream_hold(a.duration)
             else:
                 self.wait(a.duration)
+            self.progress = None
             return
-        lem = Lemniscate(a.period, a.loops, a.ramp)
-        x0, y0 = self.home[0], self.home[1]
-        z0 = a.height + self.home[2]
-        if self.streaming:
-            self.rec.phase = "trajectory"
-            t0 = self.rec.vehicle_ms()
-            self.window = (t0, t0 + int(lem.duration * 1000))
-            self._stream_segment(lambda u: tuple(np.array((x0, y0, z0))
-                                                 + lem.position(u * lem.duration)),
-                                 lem.duration)
-        else:
+        lem = Lemniscate(a.period, a.loops, a.ramp, a.size)
+        origin = np.array((self.home[0], self.home[1], a.height + self.home[2]))
+        if not self.streaming:
             pieces, err = lem.pieces()
             say(f"lemniscate: period {lem.period:g} s, {lem.loops} loop(s), ramps "
                 f"{lem.ramp:g} s, {lem.duration:g} s in {len(pieces)} pieces "
                 f"(fit error {err * 1e3:.3f} mm)")
             size = self.link.upload_trajectory(pieces)
             say(f"trajectory uploaded ({size} bytes)")
-            self.rec.phase = "trajectory"
-            t0 = self.rec.vehicle_ms()
-            self.window = (t0, t0 + int(lem.duration * 1000))
+        else:
+            say(f"lemniscate: period {lem.period:g} s, {lem.loops} loop(s), ramps "
+                f"{lem.ramp:g} s, {lem.duration:g} s, streamed at 100 Hz as "
+                + ("full-state setpoints" if self.full_state else "position setpoints"))
+        self.rec.phase = "trajectory"
+        t0 = self.rec.vehicle_ms()
+        self.window = (t0, t0 + int(lem.duration * 1000))
+        self._start_progress("lemniscate", lem.duration)
+        if self.streaming:
+            def along(u):
+                d = lem.derivatives(u * lem.duration)
+                return origin + d[:3, 0], d[:3, 1], d[:3, 2]
+            self._stream_segment(along, lem.duration)
+        else:
             self.link.start_trajectory(1, 1.0, relative=True)
             self.wait(lem.duration)
+        self.progress = None
         self.rec.phase = "hold"
         if self.streaming:
-            self._stream_hold(self.stream_sp, 0.5)
+            self._stream_hold(0.5)
         else:
             self.wait(0.5)
 
     def land(self) -> None:
-        """Land and wait until down; the motors are off afterwards (null setpoint)."""
+        """Land and wait until down; the motors are off afterwards. The monitor's aborts do
+        not apply any more (the landing is what an abort asks for); the landing fails only by
+        its own criteria: LandingFailed when it stops descending above the ground, LinkLost
+        when the link goes."""
         a = self.args
+        self.landing = True
         self.rec.phase = "land"
+        ground = self.home[2]
         if self.streaming:
-            x, y, z = self.stream_sp if self.stream_sp is not None else \
-                tuple(float(self.rec.value(f"stateEstimate.{c}")) for c in "xyz")
-            ground = self.home[2]
-            self._stream_segment(lambda u: (x, y, z + (ground - z) * _smoothstep(u)[1]),
+            if self.stream_sp is not None:
+                here = self.stream_sp[0]
+            else:
+                here = np.array([float(self.rec.value(f"stateEstimate.{c}")) for c in "xyz"])
+            self._stream_segment(_ramp(here, (here[0], here[1], ground), a.land_time),
                                  a.land_time)
-            self.wait_until(lambda: self.z() < ground + 0.05, 2.0)
+        else:
+            self.link.land(ground, a.land_time)
+            self.wait(a.land_time)
+        self._touch_down(ground)
+        if self.streaming:
             self.link.send_stop()
-            self.in_flight.clear()                 # motors off from here on
-            self.rec.phase = "landed"
+        else:
+            self.link.hl_stop()
+        self.in_flight.clear()                 # motors off from here on
+        self.rec.phase = "landed"
+        if self.streaming:
             self._stream_stop_until_landed()
         else:
-            self.link.land(self.home[2], a.land_time)
-            self.wait(a.land_time)
-            self.wait_until(lambda: self.z() < self.home[2] + 0.05, 2.0)
-            self.link.hl_stop()
-            self.in_flight.clear()                 # motors off from here on
-            self.rec.phase = "landed"
             self._wait_not_flying()
+
+    def _touch_down(self, ground: float) -> None:
+        """After the planned landing: until within TOUCH_M of the ground, keep lowering the
+        setpoint below it at SINK_MPS (a controller without its observer sits centimetres
+        high in ground effect); LandingFailed if the height stops falling (by less than 1 cm
+        in the last second) while still above GROUND_M, or after TOUCH_TIMEOUT_S."""
+        start = time.monotonic()
+        history: List[Tuple[float, float]] = []
+        sink_from = None
+        while True:
+            now, z = time.monotonic(), self.z()
+            if z < ground + TOUCH_M:
+                return
+            history.append((now, z))
+            history = [(t, h) for t, h in history if now - t <= 1.0]
+            stalled = now - start > 1.0 and history[0][1] - z < 0.01
+            if (stalled and z > ground + GROUND_M) or now - start > TOUCH_TIMEOUT_S:
+                if z < ground + GROUND_M:
+                    return                      # down to within 5 cm: that is landed
+                raise LandingFailed(f"not descending: z = {z:.2f} m, "
+                                    f"{now - start:.1f} s after the planned landing ended")
+            if self.streaming:
+                if sink_from is None:
+                    sink_from = now
+                target = ground - min(SINK_DEPTH_M, SINK_MPS * (now - sink_from))
+                x, y = self.stream_sp[0][:2]
+                self._send((x, y, target), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+                self.wait(0.01)
+            else:
+                if sink_from is None and now - start > 0.5:
+                    sink_from = now
+                    self.link.land(ground - SINK_DEPTH_M, SINK_DEPTH_M / SINK_MPS)
+                self.wait(0.02)
 
     def stop_motors(self) -> None:
         """Motors off now: stop the high-level commander and send the stop setpoint."""
@@ -609,23 +876,47 @@ class Flyer:
                         4.0)
 
     # ---- streaming ----------------------------------------------------------------------------
-    def _stream_segment(self, position_of, duration_s: float) -> None:
-        """Stream position setpoints at 100 Hz along position_of(u), u = 0..1."""
+    def _send(self, position, velocity, acceleration) -> None:
+        if self.full_state:
+            self.link.send_full_state(position, velocity, acceleration, 0.0)
+        else:
+            self.link.send_position(*(float(v) for v in position), 0.0)
+        self.stream_sp = (np.array(position, dtype=float), np.array(velocity, dtype=float),
+                          np.array(acceleration, dtype=float))
+        self.sent += 1
+        if self.full_state and self.sent == 20 and self.rec.value("hgdo.spKind", 0) == 3:
+            # 3: the adapter flies it as unsupported (an older adapter): positions it flies
+            self.full_state = False
+            say("this firmware's adapter does not fly full-state setpoints (hgdo.spKind = 3): "
+                "streaming position setpoints, without feed-forward")
+
+    def _stream_segment(self, along, duration_s: float, sleep=None) -> None:
+        """Stream setpoints at 100 Hz along ``along(u)`` = (position, velocity, acceleration),
+        u = 0..1 over ``duration_s``."""
+        sleep = sleep or self.wait
         start = time.monotonic()
         k = 0
         while True:
             u = min(1.0, k * 0.01 / duration_s) if duration_s > 0 else 1.0
-            x, y, z = (float(v) for v in position_of(u))
-            self.link.send_position(x, y, z, 0.0)
-            self.stream_sp = (x, y, z)
+            self._send(*along(u))
             if u >= 1.0:
                 return
             k += 1
-            self.wait(max(0.0, start + k * 0.01 - time.monotonic()))
+            sleep(max(0.0, start + k * 0.01 - time.monotonic()))
 
-    def _stream_hold(self, position, duration_s: float) -> None:
-        x, y, z = position
-        self._stream_segment(lambda u: (x, y, z), duration_s)
+    def _stream_hold(self, duration_s: float, sleep=None) -> None:
+        position = self.stream_sp[0]
+        self._stream_segment(lambda u: (position, np.zeros(3), np.zeros(3)), duration_s,
+                             sleep)
+
+    def _stream_until(self, predicate, timeout_s: float) -> bool:
+        """Hold the last setpoint until ``predicate()`` or the timeout."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if predicate():
+                return True
+            self._stream_hold(0.05)
+        return predicate()
 
     def _stream_stop_until_landed(self) -> None:
         from .crazyflie_link import BIT_FLYING
@@ -657,6 +948,10 @@ class Flyer:
             code = self._safe_end(EXIT_INTERRUPTED)
         except LinkLost as exc:
             code = self._link_lost(str(exc))
+        except LandingFailed as exc:
+            self.stop_motors()
+            say(f"landing failed ({exc}): motors stopped")
+            code = EXIT_FLIGHT_ERROR
         except (FlightAbort, LinkError, Exception) as exc:   # anything: land, then report
             kind = "aborted" if isinstance(exc, FlightAbort) else "error"
             say(f"{kind}: {exc}; landing")
@@ -682,36 +977,67 @@ class Flyer:
             return EXIT_INTERRUPTED
         except LinkLost as exc:
             return self._link_lost(str(exc))
-        except Exception as exc:
+        except LandingFailed as exc:
             self.stop_motors()
             say(f"landing failed ({exc}): motors stopped")
+        except Exception as exc:
+            self.stop_motors()
+            say(f"landing failed (error: {exc}): motors stopped")
         return code
 
     def _link_lost(self, reason: str) -> int:
-        self.watchdog_on.clear()
-        for _ in range(3):                 # best effort: it may still hear us
-            try:
-                if self.streaming:
-                    self.link.send_stop()
-                else:
-                    self.link.land(self.home[2], self.args.land_time)
-            except Exception:
-                pass
-            time.sleep(0.02)
-        if self.args.no_link_watchdog:
+        """The logs went silent: the vehicle may still hear us (only the way back lost). Land
+        it blind, as commanded landings, then stop streaming: no stop setpoint and no zero
+        RPYT (cflib's disconnect) that would cut the motors of a vehicle still in the air."""
+        a = self.args
+        say(f"link lost ({reason}): landing blind in case the Crazyflie still hears us")
+        if not self.in_flight.is_set():
+            self.watchdog_on.clear()
+            return EXIT_LINK_LOST
+        try:
             if self.streaming:
-                what = ("its commander watchdog levels it after 0.5 s and stops the motors "
-                        "after 2 s without setpoints")
+                here = self.stream_sp[0] if self.stream_sp is not None else \
+                    np.array((self.home[0], self.home[1], self.home[2] + a.height))
+                ground = (here[0], here[1], self.home[2])
+                self._stream_segment(_ramp(here, ground, a.land_time), a.land_time,
+                                     sleep=time.sleep)
+                self._stream_hold(1.0, sleep=time.sleep)           # settle on the ground
             else:
-                what = ("WARNING: --no-link-watchdog was given, so nothing on the vehicle "
-                        "stops it: it flies its last high-level command and hovers; a land "
-                        "command was sent in case it still hears us")
+                for _ in range(3):
+                    self.link.land(self.home[2], a.land_time)
+                    time.sleep(0.02)
+                time.sleep(a.land_time + 1.0)           # the watchdog feeds go on meanwhile
+        except Exception:                               # best effort: the link is gone
+            pass
+        self.watchdog_on.clear()
+        if self.streaming:
+            what = ("if it did not hear the landing, its commander watchdog levels it after "
+                    "0.5 s and stops the motors 2 s after the last setpoint")
+        elif self.use_watchdog:
+            what = ("if it did not hear the landing, its emergency-stop watchdog stopped the "
+                    "motors 1 s after the last message from hgdo-fly (it is then locked: "
+                    "restart it)")
         else:
-            what = ("its emergency-stop watchdog stops the motors 1 s after the last message "
-                    "from hgdo-fly (it is then locked: restart it)")
-        say(f"link lost ({reason}): cannot command the Crazyflie any more; {what}")
+            what = ("WARNING: --no-link-watchdog was given, so if it did not hear the landing "
+                    "nothing on the vehicle stops it: it flies its last high-level command and "
+                    "hovers")
+        say(f"landing sent; {what}")
         self.in_flight.clear()
         return EXIT_LINK_LOST
+
+
+def _ramp(start, end, duration_s: float):
+    """A rest-to-rest septic smoothstep from ``start`` to ``end`` over ``duration_s``:
+    along(u) = (position, velocity, acceleration)."""
+    start = np.asarray(start, dtype=float)
+    delta = np.asarray(end, dtype=float) - start
+    T = max(duration_s, 1e-9)
+
+    def along(u):
+        _, s, ds, dds = _smoothstep(u)
+        return start + delta * s, delta * ds / T, delta * dds / T ** 2
+
+    return along
 
 
 # ---- post-processing ------------------------------------------------------------------------
@@ -790,9 +1116,21 @@ def build_fly_parser() -> argparse.ArgumentParser:
                     metavar="FILE", help="YAML or JSON file of parameter values (repeatable)")
     ap.add_argument("--set", type=parse_set, action="append", default=[], metavar="NAME=VALUE",
                     help="one parameter write, e.g. --set eps1=0.04 (group hgdo unless given)")
-    ap.add_argument("--scenario", choices=("lemniscate", "hover", "stream"),
-                    default="lemniscate", help="what to fly (default lemniscate)")
-    ap.add_argument("--height", type=float, default=0.5, help="flight height [m] (0.5)")
+    ap.add_argument("--allow-paper-preset", action="store_true",
+                    help="fly the paper preset on a vehicle anyway (it is unstable at motor "
+                         "lags of 65 ms and more; the Crazyflie's are about that)")
+    ap.add_argument("--scenario", choices=("lemniscate", "hover"), default="lemniscate",
+                    help="what to fly (default lemniscate)")
+    ap.add_argument("--commander", choices=("stream", "onboard"), default="stream",
+                    help="stream: full-state setpoints (position, velocity, acceleration) "
+                         "from here at 100 Hz, and a lost link stops the vehicle through its "
+                         "commander watchdog (default); onboard: the trajectory uploaded to "
+                         "the high-level commander, a lost link stopped by the emergency-stop "
+                         "watchdog, which then locks the vehicle until restarted")
+    ap.add_argument("--height", type=float, default=0.5,
+                    help="flight height above the take-off point [m] (0.5)")
+    ap.add_argument("--size", type=float, default=0.5,
+                    help="lemniscate half-width A: x = A sin(phi), y = A sin(2 phi) [m] (0.5)")
     ap.add_argument("--period", type=float, default=40.0,
                     help="lemniscate period at full speed [s] (default 40, the paper's)")
     ap.add_argument("--loops", type=int, default=1, help="lemniscate loops (default 1)")
@@ -802,8 +1140,17 @@ def build_fly_parser() -> argparse.ArgumentParser:
     ap.add_argument("--takeoff-time", type=float, default=2.0, help="take-off time [s] (2)")
     ap.add_argument("--settle", type=float, default=1.0, help="hover after take-off [s] (1)")
     ap.add_argument("--land-time", type=float, default=2.0, help="landing time [s] (2)")
-    ap.add_argument("--estimator-settle", type=float, default=2.0,
-                    help="wait after resetting the Kalman filter [s] (2)")
+    ap.add_argument("--estimator-timeout", type=float, default=10.0,
+                    help="longest wait for the position estimate to settle after the Kalman "
+                         "filter's reset [s] (10)")
+    room = ap.add_argument_group(
+        "room limits", "what a flight may ask for; raise them explicitly for a larger space")
+    room.add_argument("--max-height", type=float, default=ROOM_LIMITS["height"],
+                      help=f"highest --height [m] ({ROOM_LIMITS['height']:g})")
+    room.add_argument("--max-speed", type=float, default=ROOM_LIMITS["speed"],
+                      help=f"fastest setpoint speed [m/s] ({ROOM_LIMITS['speed']:g})")
+    room.add_argument("--max-size", type=float, default=ROOM_LIMITS["size"],
+                      help=f"largest --size [m] ({ROOM_LIMITS['size']:g})")
     ap.add_argument("--max-error", type=float, default=0.5,
                     help="land if the position is this far from the setpoint for 0.3 s [m]")
     ap.add_argument("--min-vbat", type=float, default=3.6,
@@ -811,9 +1158,9 @@ def build_fly_parser() -> argparse.ArgumentParser:
     ap.add_argument("--link-timeout", type=float, default=0.5,
                     help="declare the link lost after this long without log data [s] (0.5)")
     ap.add_argument("--no-link-watchdog", action="store_true",
-                    help="do not feed the firmware's emergency-stop watchdog (then a lost link "
-                         "during a high-level trajectory leaves the Crazyflie flying; with it, "
-                         "the Crazyflie locks 1 s after hgdo-fly disconnects)")
+                    help="--commander onboard: do not feed the emergency-stop watchdog (the "
+                         "vehicle is not locked afterwards, but a lost link leaves it flying "
+                         "its last high-level command)")
     ap.add_argument("--out", type=pathlib.Path, default=None,
                     help="output folder (default results/fly-YYYYmmdd-HHMMSS)")
     ap.add_argument("--no-plot", action="store_true", help="no figure")
@@ -832,23 +1179,69 @@ def _connect(args):
 
 
 def _validate_fly_args(ap, args) -> None:
-    for name in ("height", "period", "takeoff_time", "land_time", "duration", "max_error",
-                 "link_timeout", "connect_timeout"):
+    for name in ("height", "size", "period", "takeoff_time", "land_time", "duration",
+                 "max_error", "link_timeout", "connect_timeout", "estimator_timeout",
+                 "max_height", "max_speed", "max_size"):
         value = getattr(args, name)
         if not (value > 0 and math.isfinite(value)):
             ap.error(f"--{name.replace('_', '-')} must be a positive number, got {value}")
-    for name in ("settle", "estimator_settle"):
-        if not (getattr(args, name) >= 0):
-            ap.error(f"--{name.replace('_', '-')} must be >= 0")
-    if args.scenario != "hover":
+    if not (args.settle >= 0 and math.isfinite(args.settle)):
+        ap.error("--settle must be >= 0")
+    for name, limit in (("height", "max_height"), ("size", "max_size")):
+        if getattr(args, name) > getattr(args, limit):
+            ap.error(f"--{name} {getattr(args, name):g} m is above the room limit "
+                     f"--{limit.replace('_', '-')} {getattr(args, limit):g} m (raise it "
+                     "explicitly for a larger space)")
+    speeds = {"take-off": 1.875 * args.height / args.takeoff_time,    # septic smoothstep peak
+              "landing": 1.875 * args.height / args.land_time}
+    if args.scenario == "lemniscate":
         try:
-            lem = Lemniscate(args.period, args.loops, args.ramp)
+            lem = Lemniscate(args.period, args.loops, args.ramp, args.size)
             pieces, err = lem.pieces()
         except ValueError as exc:
             ap.error(str(exc))
-        if err > 1e-3:
+        if args.commander == "onboard" and err > 1e-3:
             ap.error(f"the lemniscate does not fit the 31-piece trajectory memory to 1 mm "
                      f"(error {err * 1e3:.1f} mm): fewer --loops or a longer --period")
+        speeds["lemniscate"] = max(float(np.linalg.norm(lem.derivatives(t)[:3, 1]))
+                                   for t in np.linspace(0.0, lem.duration, 2001))
+    for what, speed in speeds.items():
+        if speed > args.max_speed:
+            ap.error(f"the {what} reaches {speed:.2f} m/s, above the room limit --max-speed "
+                     f"{args.max_speed:g} m/s (slower: a longer --period or --takeoff-time/"
+                     "--land-time, or raise --max-speed explicitly)")
+    _check_out(ap, args.out)
+
+
+def _check_out(ap, out: Optional[pathlib.Path]) -> None:
+    """--out must be a folder we can create or write, checked before anything flies."""
+    import tempfile
+    target = out or pathlib.Path("results")
+    probe = target
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        ap.error(f"--out {target}: {probe} is a file, not a folder")
+    try:                                   # a real write: os.access says yes to root anywhere
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        ap.error(f"--out {target}: cannot write in {probe} ({exc.strerror or exc})")
+
+
+def _refuse_paper_preset(link, writes, allowed: bool) -> None:
+    """The paper preset is unstable at the motor lags of a real Crazyflie (65 ms and more):
+    it flies on a vehicle only with --allow-paper-preset."""
+    from .crazyflie_link import LinkError
+    chosen = dict(writes).get("hgdo.preset")
+    if chosen is None:
+        chosen = int(float(link.read_param("hgdo.preset")))
+    if int(chosen) == PRESETS["paper"] and not allowed:
+        raise LinkError("refusing to fly the paper preset: it is unstable at motor lags of "
+                        "65 ms and more (a Crazyflie's); use --preset crazyflie, or "
+                        "--allow-paper-preset if you mean it")
 
 
 def fly_main(argv: Sequence[str]) -> int:
@@ -869,20 +1262,24 @@ def fly_main(argv: Sequence[str]) -> int:
     try:
         link = _connect(args)
         check_firmware(link)
+        writes = check_writes(link, writes)       # all or nothing: checked before any write
+        _refuse_paper_preset(link, writes, args.allow_paper_preset)
         for name, value in writes:
             back = write_and_verify(link, name, value)
-            say(f"{name} = {back}")
+            say(f"{name} = {format_param(name, back)}")
         write_and_verify(link, "stabilizer.controller", 6)
         say("stabilizer.controller = 6 (hgdo, out of tree)")
+        rec = Recorder()
+        link.start_logging(LOG_BLOCKS, LOG_PERIOD_MS, rec.on_data)
+        flyer = Flyer(args, link, rec)
+        flyer.preflight()
+        # accepted: from here on there are results (a refused flight leaves no folder)
         out.mkdir(parents=True, exist_ok=True)
         params = {n: link.read_param(n) for n in link.param_names("hgdo")}
         (out / "params.json").write_text(json.dumps(params, indent=1) + "\n")
-        rec = Recorder(out / "flight.csv")
-        link.start_logging(LOG_BLOCKS, LOG_PERIOD_MS, rec.on_data)
+        rec.open(out / "flight.csv")
         say(f"logging {len(rec.names)} variables in {len(LOG_BLOCKS)} blocks every "
             f"{LOG_PERIOD_MS} ms to {rec.path}")
-        flyer = Flyer(args, link, rec)
-        flyer.preflight()
         code = flyer.run()
     except KeyboardInterrupt:
         say("interrupted before take-off: nothing was armed")
@@ -919,7 +1316,7 @@ def fly_main(argv: Sequence[str]) -> int:
                         "restart it before the next flight")
         if rec is not None:
             rec.close()
-    if rec is not None and rec.rows:
+    if rec is not None and rec.rows and rec.path is not None:
         say(log_summary(rec))
         if code in (EXIT_OK, EXIT_INTERRUPTED, EXIT_FLIGHT_ERROR, EXIT_LINK_LOST) and flyer:
             try:
@@ -977,18 +1374,19 @@ def params_main(argv: Sequence[str]) -> int:
             names = link.param_names(args.group)
             if not names:
                 raise LinkError(f"no parameter group {args.group!r}")
-            print(f"{'name':<24s} {'type':<9s} {'access':<6s} {'persistent':<10s} value")
+            print(f"{'name':<24s} {'value':<22s} {'type':<9s} {'access':<6s} persistent")
             for n in names:
                 info = link.param_info(n)
-                print(f"{n:<24s} {info['type']:<9s} "
-                      f"{'RO' if info['read_only'] else 'RW':<6s} "
-                      f"{'yes' if info['persistent'] else 'no':<10s} {link.cached_value(n)}")
+                print(f"{n:<24s} {format_param(n, link.cached_value(n)):<22s} "
+                      f"{info['type']:<9s} {'RO' if info['read_only'] else 'RW':<6s} "
+                      f"{'yes' if info['persistent'] else 'no'}")
         elif args.command == "get":
             for n in args.names:
-                print(f"{_qualify(n)} = {link.read_param(_qualify(n))}")
+                print(f"{_qualify(n)} = {format_param(_qualify(n), link.read_param(_qualify(n)))}")
         elif args.command == "set":
+            writes = check_writes(link, writes)    # all or nothing
             for name, value in writes:
-                print(f"{name} = {write_and_verify(link, name, value)}")
+                print(f"{name} = {format_param(name, write_and_verify(link, name, value))}")
             if args.store:
                 for name, _ in writes:
                     ok = link.persistent_store(name)
@@ -1010,8 +1408,9 @@ def params_main(argv: Sequence[str]) -> int:
                         print(f"{n}: no state")
                     else:
                         stored, default, value = state
-                        print(f"{n}: {'stored ' + repr(value) if stored else 'not stored'} "
-                              f"(default at boot {default!r})")
+                        shown = format_param(n, value) if stored else ""
+                        print(f"{n}: {'stored ' + shown if stored else 'not stored'} "
+                              f"(default at boot {format_param(n, default)})")
             if failed:
                 return EXIT_FLIGHT_ERROR
         return EXIT_OK

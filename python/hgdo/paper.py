@@ -26,6 +26,8 @@ import multiprocessing
 import os
 import pathlib
 import platform
+import shutil
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -194,10 +196,26 @@ class Progress:
         self.stream.flush()
 
 
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent (which ends them): no traceback from each."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _pool(jobs: int):
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint)
+
+
+def _end_now(pool) -> None:
+    """Ctrl-C: drop the queued flights and end the running ones at once (shutdown alone
+    waits for every flight in progress)."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(1.0)
 
 
 def run(scenario_list: Optional[Sequence[sc.Scenario]] = None, jobs: Optional[int] = None,
@@ -223,12 +241,17 @@ def run(scenario_list: Optional[Sequence[sc.Scenario]] = None, jobs: Optional[in
             flights[(fs.scenario, fs.controller)] = fs
             bar.step(f"{fs.scenario} / {fs.label}")
     else:
-        with _pool(jobs) as pool:
+        pool = _pool(jobs)
+        try:
             futures = [pool.submit(fly_job, job) for job in work]
             for fut in cf.as_completed(futures):
                 fs = fut.result()
                 flights[(fs.scenario, fs.controller)] = fs
                 bar.step(f"{fs.scenario} / {fs.label}")
+        except BaseException:
+            _end_now(pool)
+            raise
+        pool.shutdown(wait=True)
     return PaperRun(scns, flights, time.perf_counter() - t0, jobs, duration_s)
 
 
@@ -759,7 +782,8 @@ def fig_ground_effect(run_: PaperRun, path):
             for fs in fl:
                 est = fs.series["dhat1"][:, i]
                 if j > 0:   # noise swamps a 0.03 m/s^2 effect: show the 1 s running mean
-                    est = np.convolve(est, np.ones(100) / 100.0, mode="same")
+                    width = min(100, len(est))      # ("same" is the longer of the two)
+                    est = np.convolve(est, np.ones(width) / width, mode="same")
                 ax.plot(t, est, color=COLORS[fs.controller], lw=0.8, alpha=0.9,
                         label=fs.label + (" (1 s mean)" if j > 0 else ""))
             lo, hi = float(np.min(true)), float(np.max(true))
@@ -903,6 +927,37 @@ def figures(run_: PaperRun, out_dir: pathlib.Path) -> List[pathlib.Path]:
 
 # ---- the command ---------------------------------------------------------------------------
 
+def _figure_worker(run_: PaperRun, out_dir: pathlib.Path) -> None:
+    _ignore_sigint()
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    figures(run_, out_dir)
+
+
+def _figures_interruptibly(run_: PaperRun, out_dir: pathlib.Path) -> List[pathlib.Path]:
+    """figures(), in a forked child where fork exists: one matplotlib render can hold the
+    interpreter for more than a second, and Ctrl-C must end the command within one."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return figures(run_, out_dir)
+    child = multiprocessing.get_context("fork").Process(target=_figure_worker,
+                                                        args=(run_, out_dir), daemon=True)
+    # a Ctrl-C arriving during the fork would be noted in memory the child copies, and
+    # raised in the child: hold it in the kernel until the child exists (it ignores it)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        child.start()
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    try:
+        child.join()
+    except BaseException:
+        child.terminate()
+        child.join(1.0)
+        raise
+    if child.exitcode != 0:
+        raise RuntimeError(f"writing the figures failed (exit code {child.exitcode})")
+    return [out_dir / name for name, _ in FIGURES if (out_dir / name).exists()]
+
+
 def reproduce(out_dir: pathlib.Path = pathlib.Path("results/paper"), jobs: Optional[int] = None,
               duration_s: Optional[float] = None, seed: Optional[int] = None,
               plot: bool = True, scenario_list=None, stream=None,
@@ -931,10 +986,23 @@ def reproduce(out_dir: pathlib.Path = pathlib.Path("results/paper"), jobs: Optio
     md = "\n\n".join(md_blocks)
     print(file=stream)
     print(text, file=stream)
-    files = write_outputs(run_, out_dir, text, md)
-    t_fig = time.perf_counter()
-    if plot:
-        files += figures(run_, out_dir)
+    # everything goes to a staging folder first and moves into out_dir only when complete:
+    # an interrupted run leaves no partial folder that looks like a result
+    staging = out_dir.parent / f".{out_dir.name}.incomplete-{os.getpid()}"
+    try:
+        written = write_outputs(run_, staging, text, md)
+        t_fig = time.perf_counter()
+        if plot:
+            print(f"writing figures ({len(FIGURES)}) ...", file=stream, flush=True)
+            written += _figures_interruptibly(run_, staging)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        files = []
+        for path in written:
+            target = out_dir / path.name
+            os.replace(path, target)
+            files.append(target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     c_loop = sum(f.wall_s for f in run_.flights.values())
     print(f"\n{len(run_.flights)} flights in {run_.wall_s:.1f} s on {run_.jobs} processes "
           f"(C loops {c_loop:.1f} s in all), figures {time.perf_counter() - t_fig:.1f} s, "

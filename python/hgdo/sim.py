@@ -16,7 +16,9 @@ import argparse
 import dataclasses
 import math
 import pathlib
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Optional, Sequence
@@ -520,27 +522,46 @@ def _bench(repeat: int, stream=None) -> None:
           file=stream)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    ap = _parser()
-    args = ap.parse_args(argv)
-    if args.plot and args.no_plot:
-        ap.error("--plot and --no-plot contradict each other")
-    if args.command == "list":
-        _list()
-        return 0
-    if args.command == "bench":
-        _bench(args.repeat)
-        return 0
-    if args.command == "paper":
-        if args.scenario or args.controller or args.eps is not None:
-            ap.error("paper flies every scenario with its own controllers: --scenario, "
-                     "--controller and --eps are for single runs (hgdo-sim --scenario ...)")
-        if args.jobs == 0:
-            ap.error("--jobs must be >= 1")
-        from . import paper
-        paper.reproduce(args.out or pathlib.Path("results/paper"), args.jobs, args.duration,
-                        args.seed, plot=not args.no_plot)
-        return 0
+def _check_out(ap, out: Optional[pathlib.Path]) -> None:
+    """--out must be a folder we can create or write: checked before anything runs."""
+    if out is None:
+        return
+    import tempfile
+    probe = out
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not probe.is_dir():
+        ap.error(f"--out {out}: {probe} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        ap.error(f"--out {out}: cannot write in {probe} ({exc.strerror or exc})")
+
+
+def _command_list(args, ap) -> int:
+    _list()
+    return 0
+
+
+def _command_bench(args, ap) -> int:
+    _bench(args.repeat)
+    return 0
+
+
+def _command_paper(args, ap) -> int:
+    if args.scenario or args.controller or args.eps is not None:
+        ap.error("paper flies every scenario with its own controllers: --scenario, "
+                 "--controller and --eps are for single runs (hgdo-sim --scenario ...)")
+    if args.jobs == 0:
+        ap.error("--jobs must be >= 1")
+    from . import paper
+    paper.reproduce(args.out or pathlib.Path("results/paper"), args.jobs, args.duration,
+                    args.seed, plot=not args.no_plot)
+    return 0
+
+
+def _command_default(args, ap) -> int:
     try:
         if args.scenario or args.controller:
             _single(args, ap)
@@ -553,6 +574,29 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ParamError as exc:
         ap.error(f"invalid parameter {exc}")
     return 0
+
+
+# command name -> handler(args, parser) -> exit code; a new command adds its name to
+# COMMANDS and its handler here
+COMMAND_HANDLERS = {"list": _command_list, "bench": _command_bench, "paper": _command_paper,
+                    None: _command_default}
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.plot and args.no_plot:
+        ap.error("--plot and --no-plot contradict each other")
+    _check_out(ap, args.out)
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C must work even when started from a shell that ignores SIGINT for
+        # background jobs (Python then keeps it ignored)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return COMMAND_HANDLERS[args.command](args, ap)
+    except KeyboardInterrupt:
+        print("\nhgdo-sim: interrupted (Ctrl-C); nothing more written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

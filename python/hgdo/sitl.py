@@ -26,8 +26,8 @@ GPL-3.0; nothing of it is copied):
   (variances only), ``crtp``;
 * memory (port 4): one trajectory memory (type 0x12, 4096 bytes), read and write;
 * high-level commander (port 8): see ``hgdo.crtp_planner``;
-* generic commander (port 7) setpoints: stop, velocity world, z distance, hover, position,
-  manual, their legacy forms, and the notify-setpoint-stop meta command; the legacy RPYT
+* generic commander (port 7) setpoints: stop, velocity world, z distance, hover, full state
+  (position, velocity, acceleration, compressed quaternion, rates), position, manual, their legacy forms, and the notify-setpoint-stop meta command; the legacy RPYT
   setpoint (port 3, what cflib's ``close_link`` sends); setpoint priorities (streamed setpoints
   stop the high-level commander until notify-setpoint-stop);
 * supervisor (port 9): the firmware's state machine (pre-flight checks, arming, ready to fly,
@@ -48,8 +48,9 @@ packet buffer or assert, the SITL drops the packet instead and counts it. Nothin
 sends can stop the server.
 
 Deliberate differences from the firmware, besides those drops: high-level commands with
-non-finite arguments or a non-positive duration answer EINVAL (the firmware would plan with
-them); compressed trajectories and spirals answer ENOEXEC; the full-state, CPPM and
+non-finite or float32-denormal arguments, a non-positive duration or a plan longer than 1e6 s
+answer EINVAL (the firmware would plan with them); an exception in our high-level handler
+answers EIO and is printed; compressed trajectories and spirals answer ENOEXEC; the CPPM and
 altitude-hold setpoints are not decoded and act as the stop setpoint (every unknown type
 does, as in the firmware); log variables given by memory address read 0; a memory-info
 request for an unknown memory gets a short answer (the firmware asserts); the TOC CRCs are
@@ -118,6 +119,7 @@ STATE_NAMES = ["Not initialized", "Pre-flight checks not passed", "Pre-flight ch
                "Exception, free fall", "Locked", "Crashed"]
 
 GRAVITY = 9.81
+OVERRUN_REPORT_MS = 20       # a loop this far behind real time is reported as it happens
 
 
 def crtp_header(port: int, channel: int) -> int:
@@ -704,6 +706,7 @@ class Sitl:
     def __init__(self, host: str = "127.0.0.1", port: int = 19850,
                  vehicle: Optional[Vehicle] = None, emit: Callable[[str], None] = None,
                  link_drop_after_s: Optional[float] = None,
+                 downlink_drop_after_s: Optional[float] = None,
                  exit_after_s: Optional[float] = None, **vehicle_kwargs):
         self._print = emit or (lambda msg: print(msg, flush=True))
         self.vehicle = vehicle or Vehicle(emit=self._print, **vehicle_kwargs)
@@ -715,6 +718,9 @@ class Sitl:
         self.link_drop_after_s = link_drop_after_s
         self.exit_after_s = exit_after_s
         self.link_dead = False
+        self.downlink_drop_after_s = downlink_drop_after_s
+        self.downlink_dead = False          # the vehicle hears the client but cannot answer
+        self._overrun_reported = 0.0
         self.flying_since: Optional[int] = None
         self.stop_event = threading.Event()
         self.thread: Optional[threading.Thread] = None
@@ -737,7 +743,7 @@ class Sitl:
 
     # ---- transport ---------------------------------------------------------------------------
     def send(self, port: int, channel: int, data: bytes = b"") -> None:
-        if self.client is None or self.link_dead:
+        if self.client is None or self.link_dead or self.downlink_dead:
             return
         if len(data) > CRTP_MAX_DATA:
             raise ValueError(f"CRTP packet of {len(data)} bytes")  # a bug of ours
@@ -772,7 +778,7 @@ class Sitl:
             self.stats["dropped"] += 1
             return
         if raw == b"\xff":                              # null packet: cflib's UDP scan probe
-            if self.client is not None and not self.link_dead:
+            if self.client is not None and not (self.link_dead or self.downlink_dead):
                 self.sock.sendto(b"\xff", self.client)
             return
         port, channel = raw[0] >> 4, raw[0] & 0x03
@@ -1100,7 +1106,12 @@ class Sitl:
 
     # ---- port 8: high-level commander ----------------------------------------------------
     def _port_hl(self, channel: int, data: bytes) -> None:
-        reply = self.vehicle.hl.handle(data, self.vehicle.tick / 1000.0)
+        try:
+            reply = self.vehicle.hl.handle(data, self.vehicle.tick / 1000.0)
+        except Exception as exc:        # a bug of ours: say so, and answer (EIO), never hang
+            self.stats["errors"] += 1
+            self.emit(f"error handling high-level command {data.hex()}: {exc!r}")
+            reply = bytes(data[:3]).ljust(3, b"\0") + bytes([errno.EIO])
         if reply is None:
             return self.drop()
         self.send(PORT_SETPOINT_HL, channel, reply)
@@ -1168,6 +1179,22 @@ class Sitl:
             sp.position.x, sp.position.y, sp.position.z = x, y, z
             m.yaw = lib.modeAbs
             sp.attitude.yaw = yaw
+        elif kind == 6:                                 # full state
+            if len(body) != 28:
+                return self.drop()             # the firmware asserts on the size
+            *ints, quat, rr, pr, yr = struct.unpack("<9hI3h", body)
+            (sp.position.x, sp.position.y, sp.position.z, sp.velocity.x, sp.velocity.y,
+             sp.velocity.z, sp.acceleration.x, sp.acceleration.y,
+             sp.acceleration.z) = (i / 1000.0 for i in ints)
+            m.x = m.y = m.z = lib.modeAbs
+            sp.jerk.x = sp.jerk.y = sp.jerk.z = 0.0
+            to_deg = 180.0 / (math.pi * 1000.0)        # milliradians/s -> deg/s
+            sp.attitudeRate.roll, sp.attitudeRate.pitch, sp.attitudeRate.yaw = (
+                r * to_deg for r in (rr, pr, yr))
+            q = sp.attitudeQuaternion
+            q.x, q.y, q.z, q.w = decompress_quaternion(quat)
+            m.quat = lib.modeAbs
+            m.roll = m.pitch = m.yaw = lib.modeDisable
         elif kind == 11:                                # manual
             if len(body) != 15:
                 return self.drop()
@@ -1181,7 +1208,8 @@ class Sitl:
             m.yaw = lib.modeVelocity
             sp.attitudeRate.yaw = yawrate
             sp.thrust = float(thrust)
-        # 0 = stop, and every type not simulated here: the (cleared) null setpoint
+        # 0 = stop, and every type not simulated here (CPPM, altitude hold): the (cleared)
+        # null setpoint
         v.set_setpoint(sp, PRIORITY_CRTP)
 
     def _port_rpyt(self, channel: int, data: bytes) -> None:
@@ -1252,6 +1280,12 @@ class Sitl:
             self.link_dead = True
             self.emit(f"fault: link dropped {self.link_drop_after_s:g} s after take-off "
                       "(nothing is received or sent from now on)")
+        if (self.downlink_drop_after_s is not None and not self.downlink_dead
+                and self.flying_since is not None
+                and v.tick - self.flying_since >= self.downlink_drop_after_s * 1000):
+            self.downlink_dead = True
+            self.emit(f"fault: downlink dropped {self.downlink_drop_after_s:g} s after "
+                      "take-off (the vehicle still hears the client; nothing is sent)")
 
     def serve_forever(self) -> None:
         t0 = time.monotonic()
@@ -1268,6 +1302,12 @@ class Sitl:
             if behind > 2:
                 self.stats["late_ticks"] += 1
                 self.stats["max_lag_ms"] = max(self.stats["max_lag_ms"], float(behind))
+            if behind > OVERRUN_REPORT_MS and now - self._overrun_reported > 1.0:
+                self._overrun_reported = now    # live, at most once a second
+                self.emit(f"overrun: the 1 kHz loop is {behind} ms behind real time "
+                          f"({self.stats['late_ticks']} late loops so far"
+                          + (", catching up" if behind <= 250 else
+                             ", letting simulated time slip") + ")")
             if behind > 250:                        # hopelessly behind: let time slip
                 t0 += (behind - 1) / 1000.0
                 self.stats["slips"] += 1
@@ -1314,6 +1354,26 @@ class Sitl:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def decompress_quaternion(packed: int) -> Tuple[float, float, float, float]:
+    """The full-state setpoint's 32-bit quaternion (x, y, z, w): the index of the largest
+    component in the top two bits, then the three others as sign + 9-bit magnitude scaled by
+    1/sqrt(2), last component in the lowest bits; the largest is sqrt(1 - the others' squares)
+    (sign-folded to be positive)."""
+    largest = packed >> 30
+    q = [0.0, 0.0, 0.0, 0.0]
+    squares = 0.0
+    for i in (3, 2, 1, 0):
+        if i == largest:
+            continue
+        magnitude = packed & 0x1FF
+        negative = (packed >> 9) & 1
+        packed >>= 10
+        q[i] = (-1.0 if negative else 1.0) * math.sqrt(0.5) * magnitude / 511.0
+        squares += q[i] * q[i]
+    q[largest] = math.sqrt(max(0.0, 1.0 - squares))
+    return q[0], q[1], q[2], q[3]
 
 
 def _pack_default(fmt: str, default) -> bytes:
@@ -1368,6 +1428,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fault-link-drop-after", type=float, default=None, metavar="SECONDS",
                     help="FAULT INJECTION (tests): this long after take-off, receive and send "
                          "nothing more, as if the radio link were lost; the vehicle flies on")
+    ap.add_argument("--fault-downlink-drop-after", type=float, default=None,
+                    metavar="SECONDS",
+                    help="FAULT INJECTION (tests): this long after take-off, send nothing more "
+                         "but keep receiving (the client sees a lost link, the vehicle still "
+                         "hears it)")
     return ap
 
 
@@ -1395,6 +1460,7 @@ def main(argv=None) -> int:
                       storage_path=args.storage, verbose=args.verbose,
                       hgdo_tables=not args.stock_firmware,
                       link_drop_after_s=args.fault_link_drop_after,
+                      downlink_drop_after_s=args.fault_downlink_drop_after,
                       exit_after_s=args.exit_after)
     except OSError as exc:
         print(f"hgdo-sitl: cannot bind udp://{args.host}:{args.port}: {exc}", file=sys.stderr)

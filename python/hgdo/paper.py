@@ -945,14 +945,15 @@ def _figures_interruptibly(run_: PaperRun, out_dir: pathlib.Path) -> List[pathli
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         child.start()
-    finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    try:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})   # may raise here
         child.join()
     except BaseException:
-        child.terminate()
-        child.join(1.0)
+        if child.pid is not None:
+            child.terminate()
+            child.join(1.0)
         raise
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     if child.exitcode != 0:
         raise RuntimeError(f"writing the figures failed (exit code {child.exitcode})")
     return [out_dir / name for name, _ in FIGURES if (out_dir / name).exists()]

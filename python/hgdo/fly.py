@@ -6,25 +6,30 @@ each back, selects the controller (``stabilizer.controller = 6``), starts loggin
 arms, takes off, flies a scenario, lands, and then prints the same RMS table and writes the
 same figure as ``hgdo-sim``, from the logs:
 
-* ``lemniscate`` (default): the paper's figure of eight ``x = 0.5 sin(phi)``,
-  ``y = 0.5 sin(2 phi)`` around the take-off point, uploaded to the high-level commander as a
-  piecewise 7th-degree polynomial trajectory (C3-continuous Hermite pieces) and flown by the
-  Crazyflie itself. The phase rate ramps smoothly from rest to 2 pi / ``--period`` and back
-  (``--ramp`` seconds each way), so the vehicle starts and ends at rest;
-* ``hover``: take off and hold the take-off point for ``--duration`` seconds;
-* ``stream``: the same lemniscate, streamed from the PC as position setpoints at 100 Hz
-  (take-off and landing streamed too).
+* ``lemniscate`` (default): the paper's figure of eight ``x = A sin(phi)``,
+  ``y = A sin(2 phi)`` (``--size`` A, 0.5 m) around the take-off point; the phase rate ramps
+  smoothly from rest to 2 pi / ``--period`` and back (``--ramp`` seconds each way), so the
+  vehicle starts and ends at rest;
+* ``hover``: take off and hold the take-off point for ``--duration`` seconds.
+
+``--commander stream`` (default) streams every phase from the PC at 100 Hz as full-state
+setpoints (position, velocity, acceleration, yaw-only quaternion); ``--commander onboard``
+uploads the eight to the high-level commander as piecewise 7th-degree polynomials
+(C3-continuous Hermite pieces) and lets the Crazyflie fly it.
 
 ``hgdo-fly params {list,get,set,store,clear,state}`` reads and writes the ``hgdo`` parameters,
 and stores them persistently in the Crazyflie's EEPROM (they are ``PARAM_PERSISTENT``).
 
-Safety: every wait has a timeout. Ctrl-C (or SIGTERM) lands; a second Ctrl-C stops the motors.
-Any exception lands, or stops the motors if landing fails. A failed parameter write or read-back
-ends the run before arming. While flying, hgdo-fly feeds the firmware's emergency-stop watchdog
-(unless ``--no-link-watchdog``): if the link is lost for 1 s the Crazyflie stops its motors
-itself, and hgdo-fly, which notices the silence of the logs after ``--link-timeout``, says so.
-At the end the vehicle is disarmed. Exit codes: 0 flown, 1 flight error (landed or stopped),
-2 not flown (connection, firmware, parameters, pre-flight), 3 link lost, 130 interrupted.
+Safety: every wait has a timeout; height, size and speed are bounded by room limits unless
+raised explicitly. Parameter writes are checked as a whole (table, types, the adapter's check
+on the host) before the first. Ctrl-C (or SIGTERM) lands; a second Ctrl-C stops the motors. An
+abort or any exception lands; the motors are cut only when the landing itself fails (it stops
+descending), and the reason is said. A lost link (the logs go silent for ``--link-timeout``)
+lands blind, then stops streaming without a stop setpoint or cflib's zero RPYT. On the
+vehicle, a link lost in flight is stopped by the commander watchdog (streamed flights) or the
+emergency-stop watchdog, fed only on onboard flights (the firmware never disarms it, so the
+vehicle locks afterwards). Exit codes: 0 flown, 1 flight error (landed or stopped), 2 not
+flown (connection, firmware, parameters, pre-flight), 3 link lost, 130 interrupted.
 
 Everything cflib-specific is in ``hgdo.crazyflie_link``.
 """

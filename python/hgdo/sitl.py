@@ -60,8 +60,7 @@ battery, ``crtp.rxRate``/``txRate`` read 0, and the Kalman variances only decay 
 controller`` 1..5) is not simulated: the motors stay off while it is selected. The link is
 always "connected" once a client has sent a packet (the newest client address gets the
 answers); localhost UDP neither loses nor delays packets unless ``--fault-link-drop-after``
-(or ``--fault-downlink-drop-after``)
-says so.
+(or ``--fault-downlink-drop-after``) says so.
 
 Run ``python -m hgdo.sitl --help``. In tests, ``Sitl(...).start()`` runs it in a thread.
 """

@@ -712,8 +712,9 @@ def fig_trajectory(run_: PaperRun, name: str, path, title: str):
             o, u = np.asarray(dist.fan.origin_m), dist.fan.unit_direction()
             ax2.annotate("", xy=(o[0] + 0.25 * u[0], o[1] + 0.25 * u[1]), xytext=(o[0], o[1]),
                          arrowprops=dict(arrowstyle="-|>", color="0.3", lw=1.5))
-            ax2.text(o[0], o[1] - 0.06, f"fan, {dist.fan.speed_mps:.2f} m/s", fontsize=7,
-                     ha="center", color="0.3")
+            # beside the arrow's foot, inside the axes (below it, the label was cut off)
+            ax2.text(o[0] + 0.03, o[1] + 0.05, f"fan, {dist.fan.speed_mps:.2f} m/s",
+                     fontsize=7, ha="left", va="center", color="0.3")
     ax2.set(xlabel="x [m]", ylabel="y [m]", title="top view")
     ax2.axis("equal")
     ax2.legend(loc="upper left", fontsize=6)
@@ -735,10 +736,16 @@ def fig_position(run_: PaperRun, name: str, path, title: str, error: bool = Fals
             p, s = fs.series["position"][:, i], fs.series["setpoint_position"][:, i]
             ax.plot(t, (s - p) if error else p, color=COLORS.get(fs.controller), label=fs.label)
         ax.set_ylabel(("$e_%s$" if error else "%s") % "xyz"[i] + " [m]")
-    axes[0].legend(loc="upper right", ncol=4)
+    _legend_above(axes[0])
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)
+
+
+def _legend_above(ax) -> None:
+    """Seven controllers' legend in a row above the axes, where it covers no data."""
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.02, 1.0, 0.2), mode="expand", ncol=4,
+              fontsize=7, frameon=False, borderaxespad=0.0)
 
 
 def fig_attitude(run_: PaperRun, name: str, path, title: str):
@@ -755,7 +762,7 @@ def fig_attitude(run_: PaperRun, name: str, path, title: str):
             ax.plot(t, np.degrees(fs.series["eta"][:, i]), color=COLORS.get(fs.controller),
                     label=fs.label)
         ax.set_ylabel(names[i] + " [deg]")
-    axes[0].legend(loc="upper right", ncol=4)
+    _legend_above(axes[0])
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)

@@ -347,32 +347,44 @@ def plot_flights(flights: Dict[str, Flight], path: pathlib.Path) -> None:
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     first = next(iter(flights.values()))
+    colour = {name: f"C{i % 10}" for i, name in enumerate(flights)}
     ax = axes[0, 0]
     ax.plot(first.setpoint_position[:, 0], first.setpoint_position[:, 1], "k--", lw=1,
             label="desired")
     for name, f in flights.items():
-        ax.plot(f.position[:, 0], f.position[:, 1], lw=1, label=name)
+        ax.plot(f.position[:, 0], f.position[:, 1], lw=1, color=colour[name], label=name)
     ax.set(xlabel="x [m]", ylabel="y [m]", title="trajectory, top view")
     ax.axis("equal")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     ax = axes[0, 1]
     for name, f in flights.items():
-        ax.plot(f.t, np.linalg.norm(f.position_error(), axis=1) * 1e3, lw=1, label=name)
-    ax.set(xlabel="t [s]", ylabel="|x_d - x| [mm]", title="position error")
-    ax.legend(fontsize=8)
+        ax.plot(f.t, np.linalg.norm(f.position_error(), axis=1) * 1e3, lw=1,
+                color=colour[name])
+    ax.set(xlabel="t [s]", ylabel="|x_d - x| [mm]", title="position error (colours as left)")
     ax = axes[1, 0]
-    ax.plot(first.t, first.d1_true[:, 0], "k", lw=1.5, label="true d1_x")
+    # the axis the disturbance acts on most (a fan along y shows y), by the true disturbance
+    # where the simulation knows it, else by the estimates (a flight log has no truth)
+    has_truth = bool(np.any(np.isfinite(first.d1_true)))
+    observed = [f.dhat1 for name, f in flights.items() if "SMC" not in name]
+    basis = first.d1_true if has_truth else (observed[0] if observed else first.dhat1)
+    axis = int(np.nanargmax(np.sqrt(np.nanmean(np.nan_to_num(basis) ** 2, axis=0))))
+    label = "xyz"[axis]
     for name, f in flights.items():
         if "SMC" not in name:
-            ax.plot(f.t, f.dhat1[:, 0], lw=1, label=f"estimate, {name}")
-    ax.set(xlabel="t [s]", ylabel="[m/s^2]", title="translational disturbance, x")
-    ax.legend(fontsize=8)
+            ax.plot(f.t, f.dhat1[:, axis], lw=0.8, alpha=0.8, color=colour[name],
+                    label=f"estimate, {name}")
+    if has_truth:                                   # on top of the (noisy) estimates
+        ax.plot(first.t, first.d1_true[:, axis], "k", lw=1.5, label=f"true d1_{label}",
+                zorder=5)
+    ax.set(xlabel="t [s]", ylabel="[m/s^2]",
+           title=f"translational disturbance, {label} (its largest axis)")
+    ax.legend(fontsize=7)
     ax = axes[1, 1]
     for name, f in flights.items():
-        ax.plot(f.t, np.degrees(f.eta[:, 0]), lw=1, label=f"phi, {name}")
-        ax.plot(f.t, np.degrees(f.eta[:, 1]), lw=1, label=f"theta, {name}")
-    ax.set(xlabel="t [s]", ylabel="[deg]", title="attitude")
-    ax.legend(fontsize=7)
+        ax.plot(f.t, np.degrees(f.eta[:, 0]), lw=0.8, color=colour[name])
+        ax.plot(f.t, np.degrees(f.eta[:, 1]), lw=0.8, ls="--", color=colour[name])
+    ax.set(xlabel="t [s]", ylabel="[deg]",
+           title="attitude: phi solid, theta dashed (colours as above)")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

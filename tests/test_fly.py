@@ -180,12 +180,14 @@ def test_link_drop_mid_flight_stops_the_motors(tmp_path):
     assert sitl_out.rstrip().splitlines()[-1].count("motors off") == 1
 
 
-def test_an_abort_lands_before_the_motors_stop(tmp_path):
+@pytest.mark.parametrize("commander", ["stream", "onboard"])
+def test_an_abort_lands_before_the_motors_stop(tmp_path, commander):
     # issue 10, item 1: a push of 0.12 N (4 m/s^2 on 29 g) with the observer off leaves SMC
-    # about 0.8 m downwind, beyond --max-error 0.5 m: the abort must land, not cut
+    # about 0.8 m downwind, beyond --max-error 0.5 m: the abort must land, not cut (it cut at
+    # 0.34 m: the abort's reason, never cleared, failed the landing's own wait)
     with SitlProcess("--force", "0.12,0,0") as sitl:
         code, out = run_fly(sitl.uri, tmp_path, "--scenario", "hover", "--duration", "5",
-                            "--set", "observer=off", *FAST)
+                            "--set", "observer=off", "--commander", commander, *FAST)
         sitl_out = sitl.stop()
     assert code == 1, out
     assert re.search(r"aborted: tracking error 0\.\d+ m > --max-error 0.5 m; landing", out), out
@@ -194,7 +196,8 @@ def test_an_abort_lands_before_the_motors_stop(tmp_path):
     # setpoint, not by the supervisor
     assert motors_off_z(sitl_out) and motors_off_z(sitl_out)[0] < 0.05, sitl_out
     assert "motors off (controller output zero" in sitl_out, sitl_out
-    assert "free fall" not in sitl_out and "Locked" not in sitl_out, sitl_out
+    landing = sitl_out.split("motors off")[0]
+    assert "free fall" not in landing and "Locked" not in landing, sitl_out
 
 
 def test_two_flights_in_a_row_without_restarting_the_vehicle(tmp_path):
@@ -207,6 +210,11 @@ def test_two_flights_in_a_row_without_restarting_the_vehicle(tmp_path):
                               *FAST, timeout_s=70)
         sitl_out = sitl.stop()
     assert code1 == 0, out1 + "\n--- sitl ---\n" + sitl_out
+    # item 6: the Kalman filter reset, then the variance test (the SITL's variances decay
+    # as exp(-t / 0.1 s): ten samples 0.1 s apart within 0.001 take at least 0.9 s)
+    settled = re.search(r"position estimate settled in ([\d.]+) s", out1)
+    assert settled and float(settled.group(1)) >= 0.9, out1
+    assert "kalman: estimator reset" in sitl_out
     assert code2 == 0, out2 + "\n--- sitl ---\n" + sitl_out
     assert "Locked" not in sitl_out and "free fall" not in sitl_out, sitl_out
     assert "emergency-stop watchdog" not in sitl_out

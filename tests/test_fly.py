@@ -331,7 +331,7 @@ def test_flight_requests_beyond_the_room_or_unwritable_out_are_refused(capsys, a
         assert "room limit" not in capsys.readouterr().err
 
 
-def test_parameter_files_parse_numbers_enums_and_report_the_line(tmp_path):
+def test_parameter_files_parse_numbers_enums_and_report_the_line(tmp_path, capsys):
     from hgdo.fly import load_param_file
     f = tmp_path / "p.yaml"
     f.write_text("eps1: 5e-2\ndhat1Max: 1e30\nobserver: eso\npreset: crazyflie\n"
@@ -347,6 +347,11 @@ def test_parameter_files_parse_numbers_enums_and_report_the_line(tmp_path):
     bad_json.write_text('{"eps1": 0.05,}')
     with pytest.raises(ValueError, match=r"bad.json: not valid JSON"):
         load_param_file(bad_json)
+    # on the command line: one line naming the file and the line, nothing connects
+    from hgdo import fly
+    assert fly.fly_main(["--uri", "udp://127.0.0.1:9", "--params", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0 and "bad.yaml:2: not valid YAML" in err, err
     unknown = tmp_path / "unknown.yaml"
     unknown.write_text("observer: kalman\n")
     with pytest.raises(ValueError, match=r"hgdo.observer: one of \['eso', 'hgdo'"):

@@ -285,7 +285,9 @@ def load_param_file(path: pathlib.Path) -> List[Tuple[str, object]]:
         try:
             data = yaml.load(text, Loader=loader)
         except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
+            # where the broken construct starts (an unclosed bracket's line) when PyYAML
+            # knows it, else where it noticed
+            mark = getattr(exc, "context_mark", None) or getattr(exc, "problem_mark", None)
             where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
             problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
             raise ValueError(f"{where}: not valid YAML ({problem})") from None
@@ -1255,8 +1257,9 @@ def fly_main(argv: Sequence[str]) -> int:
     _validate_fly_args(ap, args)
     try:
         writes = collect_writes(args.preset, args.params, args.set)
-    except (OSError, ValueError) as exc:
-        ap.error(str(exc))
+    except (OSError, ValueError) as exc:      # a file's mistake: one line, no usage block
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_NOT_FLOWN
     out = args.out or pathlib.Path("results") / datetime.datetime.now().strftime(
         "fly-%Y%m%d-%H%M%S")
     from .crazyflie_link import LinkError, LinkLost, ParamError
@@ -1367,7 +1370,8 @@ def params_main(argv: Sequence[str]) -> int:
         try:
             writes = collect_writes(args.preset, args.file, args.assignments)
         except (OSError, ValueError) as exc:
-            ap.error(str(exc))
+            print(f"{PROG} params: error: {exc}", file=sys.stderr)
+            return EXIT_NOT_FLOWN
         if not writes:
             ap.error("nothing to set: give NAME=VALUE, --preset or --file")
     link = None

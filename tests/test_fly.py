@@ -188,7 +188,19 @@ def test_an_abort_lands_before_the_motors_stop(tmp_path, commander):
     with SitlProcess("--force", "0.12,0,0") as sitl:
         code, out = run_fly(sitl.uri, tmp_path, "--scenario", "hover", "--duration", "5",
                             "--set", "observer=off", "--commander", commander, *FAST)
+        again = None
+        if commander == "onboard":
+            # the emergency-stop watchdog fed in that flight locks the vehicle after it (the
+            # firmware never disarms it); the next flight is refused and leaves no folder
+            assert sitl.wait_for(r"-> Locked", 10.0), sitl.output()
+            again = subprocess.run(fly_cmd(sitl.uri, tmp_path, *FAST, "--out",
+                                           str(tmp_path / "again")),
+                                   capture_output=True, text=True, timeout=60)
         sitl_out = sitl.stop()
+    if again is not None:
+        assert again.returncode == 2 and "the Crazyflie is locked" in again.stdout, \
+            again.stdout
+        assert not (tmp_path / "again").exists()
     assert code == 1, out
     assert re.search(r"aborted: tracking error 0\.\d+ m > --max-error 0.5 m; landing", out), out
     assert "landed, motors off" in out and "landing failed" not in out, out

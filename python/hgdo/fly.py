@@ -1217,25 +1217,8 @@ def _validate_fly_args(ap, args) -> None:
             ap.error(f"the {what} reaches {speed:.2f} m/s, above the room limit --max-speed "
                      f"{args.max_speed:g} m/s (slower: a longer --period or --takeoff-time/"
                      "--land-time, or raise --max-speed explicitly)")
-    _check_out(ap, args.out)
-
-
-def _check_out(ap, out: Optional[pathlib.Path]) -> None:
-    """--out must be a folder we can create or write, checked before anything flies."""
-    import tempfile
-    target = out or pathlib.Path("results")
-    probe = target
-    while not probe.exists():
-        if probe.parent == probe:
-            break
-        probe = probe.parent
-    if probe.exists() and not probe.is_dir():
-        ap.error(f"--out {target}: {probe} is a file, not a folder")
-    try:                                   # a real write: os.access says yes to root anywhere
-        with tempfile.TemporaryFile(dir=probe):
-            pass
-    except OSError as exc:
-        ap.error(f"--out {target}: cannot write in {probe} ({exc.strerror or exc})")
+    from .sim import check_out_folder
+    check_out_folder(ap, args.out or pathlib.Path("results"))
 
 
 def _refuse_paper_preset(link, writes, allowed: bool) -> None:

@@ -534,8 +534,9 @@ def _bench(repeat: int, stream=None) -> None:
           file=stream)
 
 
-def _check_out(ap, out: Optional[pathlib.Path]) -> None:
-    """--out must be a folder we can create or write: checked before anything runs."""
+def check_out_folder(ap, out: Optional[pathlib.Path]) -> None:
+    """--out must be a folder we can create or write: checked before anything runs (a real
+    write: os.access says yes to root anywhere). Also hgdo-fly's check."""
     if out is None:
         return
     import tempfile
@@ -599,7 +600,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = ap.parse_args(argv)
     if args.plot and args.no_plot:
         ap.error("--plot and --no-plot contradict each other")
-    _check_out(ap, args.out)
+    check_out_folder(ap, args.out)
     if threading.current_thread() is threading.main_thread():
         # Ctrl-C must work even when started from a shell that ignores SIGINT for
         # background jobs (Python then keeps it ignored)

@@ -26,6 +26,8 @@ import multiprocessing
 import os
 import pathlib
 import platform
+import shutil
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -194,10 +196,26 @@ class Progress:
         self.stream.flush()
 
 
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent (which ends them): no traceback from each."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _pool(jobs: int):
     methods = multiprocessing.get_all_start_methods()
     ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+    return cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_ignore_sigint)
+
+
+def _end_now(pool) -> None:
+    """Ctrl-C: drop the queued flights and end the running ones at once (shutdown alone
+    waits for every flight in progress)."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(1.0)
 
 
 def run(scenario_list: Optional[Sequence[sc.Scenario]] = None, jobs: Optional[int] = None,
@@ -223,12 +241,17 @@ def run(scenario_list: Optional[Sequence[sc.Scenario]] = None, jobs: Optional[in
             flights[(fs.scenario, fs.controller)] = fs
             bar.step(f"{fs.scenario} / {fs.label}")
     else:
-        with _pool(jobs) as pool:
+        pool = _pool(jobs)
+        try:
             futures = [pool.submit(fly_job, job) for job in work]
             for fut in cf.as_completed(futures):
                 fs = fut.result()
                 flights[(fs.scenario, fs.controller)] = fs
                 bar.step(f"{fs.scenario} / {fs.label}")
+        except BaseException:
+            _end_now(pool)
+            raise
+        pool.shutdown(wait=True)
     return PaperRun(scns, flights, time.perf_counter() - t0, jobs, duration_s)
 
 
@@ -689,8 +712,9 @@ def fig_trajectory(run_: PaperRun, name: str, path, title: str):
             o, u = np.asarray(dist.fan.origin_m), dist.fan.unit_direction()
             ax2.annotate("", xy=(o[0] + 0.25 * u[0], o[1] + 0.25 * u[1]), xytext=(o[0], o[1]),
                          arrowprops=dict(arrowstyle="-|>", color="0.3", lw=1.5))
-            ax2.text(o[0], o[1] - 0.06, f"fan, {dist.fan.speed_mps:.2f} m/s", fontsize=7,
-                     ha="center", color="0.3")
+            # beside the arrow's foot, inside the axes (below it, the label was cut off)
+            ax2.text(o[0] + 0.03, o[1] + 0.05, f"fan, {dist.fan.speed_mps:.2f} m/s",
+                     fontsize=7, ha="left", va="center", color="0.3")
     ax2.set(xlabel="x [m]", ylabel="y [m]", title="top view")
     ax2.axis("equal")
     ax2.legend(loc="upper left", fontsize=6)
@@ -712,10 +736,16 @@ def fig_position(run_: PaperRun, name: str, path, title: str, error: bool = Fals
             p, s = fs.series["position"][:, i], fs.series["setpoint_position"][:, i]
             ax.plot(t, (s - p) if error else p, color=COLORS.get(fs.controller), label=fs.label)
         ax.set_ylabel(("$e_%s$" if error else "%s") % "xyz"[i] + " [m]")
-    axes[0].legend(loc="upper right", ncol=4)
+    _legend_above(axes[0])
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)
+
+
+def _legend_above(ax) -> None:
+    """Seven controllers' legend in a row above the axes, where it covers no data."""
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.02, 1.0, 0.2), mode="expand", ncol=4,
+              fontsize=7, frameon=False, borderaxespad=0.0)
 
 
 def fig_attitude(run_: PaperRun, name: str, path, title: str):
@@ -732,7 +762,7 @@ def fig_attitude(run_: PaperRun, name: str, path, title: str):
             ax.plot(t, np.degrees(fs.series["eta"][:, i]), color=COLORS.get(fs.controller),
                     label=fs.label)
         ax.set_ylabel(names[i] + " [deg]")
-    axes[0].legend(loc="upper right", ncol=4)
+    _legend_above(axes[0])
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     return _save(fig, path)
@@ -759,7 +789,8 @@ def fig_ground_effect(run_: PaperRun, path):
             for fs in fl:
                 est = fs.series["dhat1"][:, i]
                 if j > 0:   # noise swamps a 0.03 m/s^2 effect: show the 1 s running mean
-                    est = np.convolve(est, np.ones(100) / 100.0, mode="same")
+                    width = min(100, len(est))      # ("same" is the longer of the two)
+                    est = np.convolve(est, np.ones(width) / width, mode="same")
                 ax.plot(t, est, color=COLORS[fs.controller], lw=0.8, alpha=0.9,
                         label=fs.label + (" (1 s mean)" if j > 0 else ""))
             lo, hi = float(np.min(true)), float(np.max(true))
@@ -903,6 +934,38 @@ def figures(run_: PaperRun, out_dir: pathlib.Path) -> List[pathlib.Path]:
 
 # ---- the command ---------------------------------------------------------------------------
 
+def _figure_worker(run_: PaperRun, out_dir: pathlib.Path) -> None:
+    _ignore_sigint()
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    figures(run_, out_dir)
+
+
+def _figures_interruptibly(run_: PaperRun, out_dir: pathlib.Path) -> List[pathlib.Path]:
+    """figures(), in a forked child where fork exists: one matplotlib render can hold the
+    interpreter for more than a second, and Ctrl-C must end the command within one."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return figures(run_, out_dir)
+    child = multiprocessing.get_context("fork").Process(target=_figure_worker,
+                                                        args=(run_, out_dir), daemon=True)
+    # a Ctrl-C arriving during the fork would be noted in memory the child copies, and
+    # raised in the child: hold it in the kernel until the child exists (it ignores it)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        child.start()
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})   # may raise here
+        child.join()
+    except BaseException:
+        if child.pid is not None:
+            child.terminate()
+            child.join(1.0)
+        raise
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    if child.exitcode != 0:
+        raise RuntimeError(f"writing the figures failed (exit code {child.exitcode})")
+    return [out_dir / name for name, _ in FIGURES if (out_dir / name).exists()]
+
+
 def reproduce(out_dir: pathlib.Path = pathlib.Path("results/paper"), jobs: Optional[int] = None,
               duration_s: Optional[float] = None, seed: Optional[int] = None,
               plot: bool = True, scenario_list=None, stream=None,
@@ -931,10 +994,23 @@ def reproduce(out_dir: pathlib.Path = pathlib.Path("results/paper"), jobs: Optio
     md = "\n\n".join(md_blocks)
     print(file=stream)
     print(text, file=stream)
-    files = write_outputs(run_, out_dir, text, md)
-    t_fig = time.perf_counter()
-    if plot:
-        files += figures(run_, out_dir)
+    # everything goes to a staging folder first and moves into out_dir only when complete:
+    # an interrupted run leaves no partial folder that looks like a result
+    staging = out_dir.parent / f".{out_dir.name}.incomplete-{os.getpid()}"
+    try:
+        written = write_outputs(run_, staging, text, md)
+        t_fig = time.perf_counter()
+        if plot:
+            print(f"writing figures ({len(FIGURES)}) ...", file=stream, flush=True)
+            written += _figures_interruptibly(run_, staging)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        files = []
+        for path in written:
+            target = out_dir / path.name
+            os.replace(path, target)
+            files.append(target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     c_loop = sum(f.wall_s for f in run_.flights.values())
     print(f"\n{len(run_.flights)} flights in {run_.wall_s:.1f} s on {run_.jobs} processes "
           f"(C loops {c_loop:.1f} s in all), figures {time.perf_counter() - t_fig:.1f} s, "

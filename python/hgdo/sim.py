@@ -16,7 +16,9 @@ import argparse
 import dataclasses
 import math
 import pathlib
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Dict, Optional, Sequence
@@ -345,32 +347,44 @@ def plot_flights(flights: Dict[str, Flight], path: pathlib.Path) -> None:
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
     first = next(iter(flights.values()))
+    colour = {name: f"C{i % 10}" for i, name in enumerate(flights)}
     ax = axes[0, 0]
     ax.plot(first.setpoint_position[:, 0], first.setpoint_position[:, 1], "k--", lw=1,
             label="desired")
     for name, f in flights.items():
-        ax.plot(f.position[:, 0], f.position[:, 1], lw=1, label=name)
+        ax.plot(f.position[:, 0], f.position[:, 1], lw=1, color=colour[name], label=name)
     ax.set(xlabel="x [m]", ylabel="y [m]", title="trajectory, top view")
     ax.axis("equal")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     ax = axes[0, 1]
     for name, f in flights.items():
-        ax.plot(f.t, np.linalg.norm(f.position_error(), axis=1) * 1e3, lw=1, label=name)
-    ax.set(xlabel="t [s]", ylabel="|x_d - x| [mm]", title="position error")
-    ax.legend(fontsize=8)
+        ax.plot(f.t, np.linalg.norm(f.position_error(), axis=1) * 1e3, lw=1,
+                color=colour[name])
+    ax.set(xlabel="t [s]", ylabel="|x_d - x| [mm]", title="position error (colours as left)")
     ax = axes[1, 0]
-    ax.plot(first.t, first.d1_true[:, 0], "k", lw=1.5, label="true d1_x")
+    # the axis the disturbance acts on most (a fan along y shows y), by the true disturbance
+    # where the simulation knows it, else by the estimates (a flight log has no truth)
+    has_truth = bool(np.any(np.isfinite(first.d1_true)))
+    observed = [f.dhat1 for name, f in flights.items() if "SMC" not in name]
+    basis = first.d1_true if has_truth else (observed[0] if observed else first.dhat1)
+    axis = int(np.nanargmax(np.sqrt(np.nanmean(np.nan_to_num(basis) ** 2, axis=0))))
+    label = "xyz"[axis]
     for name, f in flights.items():
         if "SMC" not in name:
-            ax.plot(f.t, f.dhat1[:, 0], lw=1, label=f"estimate, {name}")
-    ax.set(xlabel="t [s]", ylabel="[m/s^2]", title="translational disturbance, x")
-    ax.legend(fontsize=8)
+            ax.plot(f.t, f.dhat1[:, axis], lw=0.8, alpha=0.8, color=colour[name],
+                    label=f"estimate, {name}")
+    if has_truth:                                   # on top of the (noisy) estimates
+        ax.plot(first.t, first.d1_true[:, axis], "k", lw=1.5, label=f"true d1_{label}",
+                zorder=5)
+    ax.set(xlabel="t [s]", ylabel="[m/s^2]",
+           title=f"translational disturbance, {label} (its largest axis)")
+    ax.legend(fontsize=7)
     ax = axes[1, 1]
     for name, f in flights.items():
-        ax.plot(f.t, np.degrees(f.eta[:, 0]), lw=1, label=f"phi, {name}")
-        ax.plot(f.t, np.degrees(f.eta[:, 1]), lw=1, label=f"theta, {name}")
-    ax.set(xlabel="t [s]", ylabel="[deg]", title="attitude")
-    ax.legend(fontsize=7)
+        ax.plot(f.t, np.degrees(f.eta[:, 0]), lw=0.8, color=colour[name])
+        ax.plot(f.t, np.degrees(f.eta[:, 1]), lw=0.8, ls="--", color=colour[name])
+    ax.set(xlabel="t [s]", ylabel="[deg]",
+           title="attitude: phi solid, theta dashed (colours as above)")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -520,27 +534,47 @@ def _bench(repeat: int, stream=None) -> None:
           file=stream)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    ap = _parser()
-    args = ap.parse_args(argv)
-    if args.plot and args.no_plot:
-        ap.error("--plot and --no-plot contradict each other")
-    if args.command == "list":
-        _list()
-        return 0
-    if args.command == "bench":
-        _bench(args.repeat)
-        return 0
-    if args.command == "paper":
-        if args.scenario or args.controller or args.eps is not None:
-            ap.error("paper flies every scenario with its own controllers: --scenario, "
-                     "--controller and --eps are for single runs (hgdo-sim --scenario ...)")
-        if args.jobs == 0:
-            ap.error("--jobs must be >= 1")
-        from . import paper
-        paper.reproduce(args.out or pathlib.Path("results/paper"), args.jobs, args.duration,
-                        args.seed, plot=not args.no_plot)
-        return 0
+def check_out_folder(ap, out: Optional[pathlib.Path]) -> None:
+    """--out must be a folder we can create or write: checked before anything runs (a real
+    write: os.access says yes to root anywhere). Also hgdo-fly's check."""
+    if out is None:
+        return
+    import tempfile
+    probe = out
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if not probe.is_dir():
+        ap.error(f"--out {out}: {probe} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        ap.error(f"--out {out}: cannot write in {probe} ({exc.strerror or exc})")
+
+
+def _command_list(args, ap) -> int:
+    _list()
+    return 0
+
+
+def _command_bench(args, ap) -> int:
+    _bench(args.repeat)
+    return 0
+
+
+def _command_paper(args, ap) -> int:
+    if args.scenario or args.controller or args.eps is not None:
+        ap.error("paper flies every scenario with its own controllers: --scenario, "
+                 "--controller and --eps are for single runs (hgdo-sim --scenario ...)")
+    if args.jobs == 0:
+        ap.error("--jobs must be >= 1")
+    from . import paper
+    paper.reproduce(args.out or pathlib.Path("results/paper"), args.jobs, args.duration,
+                    args.seed, plot=not args.no_plot)
+    return 0
+
+
+def _command_default(args, ap) -> int:
     try:
         if args.scenario or args.controller:
             _single(args, ap)
@@ -553,6 +587,29 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ParamError as exc:
         ap.error(f"invalid parameter {exc}")
     return 0
+
+
+# command name -> handler(args, parser) -> exit code; a new command adds its name to
+# COMMANDS and its handler here
+COMMAND_HANDLERS = {"list": _command_list, "bench": _command_bench, "paper": _command_paper,
+                    None: _command_default}
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if args.plot and args.no_plot:
+        ap.error("--plot and --no-plot contradict each other")
+    check_out_folder(ap, args.out)
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C must work even when started from a shell that ignores SIGINT for
+        # background jobs (Python then keeps it ignored)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return COMMAND_HANDLERS[args.command](args, ap)
+    except KeyboardInterrupt:
+        print("\nhgdo-sim: interrupted (Ctrl-C); nothing more written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -173,10 +173,12 @@ def test_link_drop_mid_flight_stops_the_motors(tmp_path):
     assert code == 3, out
     assert "link lost" in out and "emergency-stop watchdog stopped the motors" in out
     assert stopped is not None, sitl_out
-    # the watchdog fires 1 s (+ one 25 Hz supervisor period) after the last message
+    # the watchdog fires 1 s (+ one 25 Hz supervisor period) after the last message it
+    # counted, which came up to one client send interval before the drop: 0.1 s nominally,
+    # measured 0.101 s on a loaded 2-core machine, so 0.75 s leaves room for a slower client
     drop = float(re.search(r"\[t=\s*([\d.]+)\] fault: link dropped", sitl_out).group(1))
     off = float(re.search(r"\[t=\s*([\d.]+)\] motors off \(supervisor", sitl_out).group(1))
-    assert 0.9 < off - drop < 1.3, sitl_out
+    assert 0.75 < off - drop < 1.3, sitl_out
     assert sitl_out.rstrip().splitlines()[-1].count("motors off") == 1
 
 
@@ -402,7 +404,10 @@ def test_params_commands_list_set_and_store(tmp_path):
         code, out = params("list")
         assert code == 0 and re.search(r"hgdo.eps1\s+0.06 s\s+float\s+RW\s+yes", out), out
         assert re.search(r"hgdo.observer\s+hgdo \(1\)\s+uint8_t", out), out
-        assert not re.search(r"\d\.\d{9}", out), out        # no raw float32 reprs
+        # no raw float32-as-double reprs (0.05999999865889549); the shortest float32 repr
+        # has at most 9 significant digits (THRUST2TORQUE prints as 0.0069928947)
+        assert not re.search(r"\.\d{12,}", out), out
+        assert re.search(r"hgdo.thrustMin\s+0.012817578 N\s+float\s+RO\s+no", out), out
         code, out = params("set", "eps2=0.012", "--store")
         assert code == 0 and "hgdo.eps2 = 0.012 s" in out and "hgdo.eps2: stored" in out, out
         code, out = params("state", "eps2")

@@ -204,6 +204,7 @@ ENUMS: Dict[str, Dict[str, int]] = {
 UNITS: Dict[str, str] = {
     "eps1": "s", "eps2": "s", "mu1": "m/s", "mu2": "rad/s", "refWn": "rad/s", "mass": "kg",
     "motorTau": "s", "tiltMax": "deg", "dhat1Max": "m/s^2", "dhat2Max": "rad/s^2",
+    "armLength": "m", "thrustMax": "N", "thrustMin": "N", "thrust2Torque": "m", "cfMass": "kg",
     **{f"lam1{a}": "1/s" for a in "xyz"}, **{f"k1{a}": "m/s^2" for a in "xyz"},
     **{f"L1{a}": "1/s" for a in "xyz"}, **{f"lam2{a}": "1/s" for a in "rpy"},
     **{f"k2{a}": "rad/s^2" for a in "rpy"}, **{f"L2{a}": "1/s" for a in "rpy"},
@@ -379,7 +380,8 @@ def host_check(current: Dict[str, str], writes: Sequence[Tuple[str, object]]) ->
     # copied in without notifying and applied together, as they stand on the vehicle
     if "hgdo.preset" in current:
         write("hgdo.preset", number("hgdo.preset", current["hgdo.preset"]))
-    tunables = [n for n in current if n != "hgdo.preset" and n in fc.param_names()]
+    tunables = [n for n in current if n != "hgdo.preset" and n in fc.param_names()
+                and not fc.param_info(n)["read_only"]]   # read-only: const on the vehicle
     for name in tunables:
         _, entry = fc._param_entry(name)
         ctype = "float" if fc.param_info(name)["type"] == "float" else \

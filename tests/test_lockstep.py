@@ -8,7 +8,8 @@ field of every tick is compared.
 import numpy as np
 import pytest
 
-from hgdo import Controller, Params, sim
+from hgdo import Controller, Params, Setpoint, sim
+from hgdo.core import lib
 from hgdo.plant import PlantParams
 from hgdo.reference import ReferenceController
 
@@ -81,6 +82,27 @@ CASES = {
 }
 
 
+def assert_outputs_match(case, c_out, ref_out):
+    """Statuses and flags equal on every tick, every other field within its tolerance (times
+    the case's scale); prints the worst difference per field."""
+    np.testing.assert_array_equal(c_out["status"], ref_out["status"])
+    np.testing.assert_array_equal(c_out["event_flags"], ref_out["event_flags"])
+    worst = {}
+    for name in c_out.dtype.names:
+        if name in ("status", "event_flags"):
+            continue
+        diff = np.abs(c_out[name].astype(np.float64) - ref_out[name])
+        worst[name] = float(diff.max())
+        tol = TOLERANCE[name] * CASE_SCALE.get(case, {}).get(name, 1.0)
+        assert worst[name] <= tol, (
+            f"{case}: {name} differs by {worst[name]:.3g} (tolerance {tol:g}) at tick "
+            f"{int(np.unravel_index(diff.argmax(), diff.shape)[0]) + 1}")
+    print(f"\nlockstep {case}: max |C - reference| per field over {len(c_out)} ticks")
+    for name, value in worst.items():
+        tol = TOLERANCE[name] * CASE_SCALE.get(case, {}).get(name, 1.0)
+        print(f"  {name:<22s} {value:.3g}  (tolerance {tol:g})")
+
+
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_c_matches_reference_over_a_40_s_flight(case):
     params, plant_params, kwargs = CASES[case]()
@@ -94,22 +116,63 @@ def test_c_matches_reference_over_a_40_s_flight(case):
     ref_out = ReferenceController(params).run(flight.measurements, flight.setpoints,
                                               first_tick=1)
 
-    np.testing.assert_array_equal(c_out["status"], ref_out["status"])
-    np.testing.assert_array_equal(c_out["event_flags"], ref_out["event_flags"])
-    worst = {}
-    for name in c_out.dtype.names:
-        if name in ("status", "event_flags"):
-            continue
-        diff = np.abs(c_out[name].astype(np.float64) - ref_out[name])
-        worst[name] = float(diff.max())
-        tol = TOLERANCE[name] * CASE_SCALE.get(case, {}).get(name, 1.0)
-        assert worst[name] <= tol, (
-            f"{case}: {name} differs by {worst[name]:.3g} (tolerance {tol:g}) at tick "
-            f"{int(np.unravel_index(diff.argmax(), diff.shape)[0]) + 1}")
-    print(f"\nlockstep {case}: max |C - reference| per field over {n} ticks")
-    for name, value in worst.items():
-        tol = TOLERANCE[name] * CASE_SCALE.get(case, {}).get(name, 1.0)
-        print(f"  {name:<22s} {value:.3g}  (tolerance {tol:g})")
+    assert_outputs_match(case, c_out, ref_out)
     # the flight exercised the controller: both loops ran, the observer saw a real disturbance
     assert np.abs(ref_out["dhat1_mps2"]).max() > 0.1
     assert set(TOLERANCE) == set(c_out.dtype.names) - {"status", "event_flags"}
+
+
+# ---- the position loop's clamps, engaged ----------------------------------------------------
+
+# Jumps of 5-18 m between waypoints every 3 s: far below (u_z floor), far above (thrust
+# clamp), far sideways (tilt cone), mostly several at once. None of the flights above engages
+# the floor or the cone at all.
+CLAMP_WAYPOINTS = [(0.0, 0.0, 0.5), (5.0, -4.0, 0.5), (5.0, -4.0, 10.0), (-3.0, 2.0, -8.0),
+                   (3.0, 3.0, 6.0), (-4.0, -2.0, -6.0), (0.0, 0.0, 0.5)]
+CLAMP_PERIOD_S = 3.0
+# s1 = e' + lambda e reaches |s1| = 45 m/s here, where one float32 ulp is 3.8e-6: the table's
+# 5e-8 is stated for |s1| <= 0.5 m/s, so this case gets the same few-ulp budget at its own
+# magnitude (x400 -> 2e-5; seen 5.9e-6). Every other field keeps the table's tolerance.
+CASE_SCALE["clamps"] = {"s1": 400.0}
+# fraction of outer (position-loop) ticks with each clamp engaged; seen: floor 0.158, cone
+# 0.222, thrust clamp 0.240. The bound asks for a good fraction, not the exact figure.
+MIN_CLAMP_FRACTION = 0.10
+
+
+def clamp_waypoints(t: float):
+    index = min(int(t // CLAMP_PERIOD_S), len(CLAMP_WAYPOINTS) - 1)
+    return Setpoint("position", position_m=CLAMP_WAYPOINTS[index])
+
+
+def test_position_clamps_engage_in_lockstep_with_large_position_errors():
+    params = Params.preset("crazyflie")
+    duration = CLAMP_PERIOD_S * len(CLAMP_WAYPOINTS)
+    flight = sim.fly(params, PlantParams.crazyflie(), duration, clamp_waypoints,
+                     record_inputs=True)
+    c_out = Controller(params).run_batch(flight.measurements, flight.setpoints, first_tick=1)
+    ref_out = ReferenceController(params).run(flight.measurements, flight.setpoints,
+                                              first_tick=1)
+    assert_outputs_match("clamps", c_out, ref_out)
+
+    flags = c_out["event_flags"]
+    outer = (flags & lib.HGDO_FLAG_OUTER_RAN) != 0
+    # every 10th tick, plus tick 1 (the first position-mode tick runs off the grid)
+    assert outer.sum() == int(duration * params.outer_rate_hz) + 1
+    fractions = {name: float(((flags & getattr(lib, f"HGDO_FLAG_{name}")) != 0)[outer].mean())
+                 for name in ("UZ_FLOOR", "TILT_LIMIT", "THRUST_LIMIT")}
+    print("fraction of outer ticks with the clamp engaged:", fractions)
+    for name, fraction in fractions.items():
+        assert fraction >= MIN_CLAMP_FRACTION, (name, fraction)
+    # when engaged, the geometry holds on every such tick (C outputs; the reference agrees)
+    u = c_out["u1_mps2"].astype(np.float64)
+    floor = outer & ((flags & lib.HGDO_FLAG_UZ_FLOOR) != 0)
+    np.testing.assert_array_equal(u[floor, 2], np.float32(params.uz_min_mps2))
+    cone = outer & ((flags & lib.HGDO_FLAG_TILT_LIMIT) != 0)
+    tilt = np.arctan2(np.hypot(u[cone, 0], u[cone, 1]), u[cone, 2])
+    np.testing.assert_allclose(tilt, params.tilt_max_rad, atol=2e-6)  # float32 atan2/tan
+    clamp = outer & ((flags & lib.HGDO_FLAG_THRUST_LIMIT) != 0)
+    thrust = c_out["thrust_cmd_n"][clamp]
+    assert np.all((thrust == np.float32(params.thrust_max_n))
+                  | (thrust == np.float32(params.thrust_min_n)))
+    # and the vehicle got back: within 0.5 m of the last waypoint after its 3 s
+    assert np.linalg.norm(flight.position[-1] - CLAMP_WAYPOINTS[-1]) < 0.5

@@ -37,11 +37,11 @@ from typing import Dict, List, Optional, Sequence, Tuple
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 # The fast pytest subset (about 10-15 s on an idle 2-core machine): units, bindings, the
-# firmware adapter without its 40 s closed-loop flight, the input limits, the design math, the
-# paper's claims and the lockstep case where the position clamps engage.
+# firmware adapter without its 40 s closed-loop flight (and its frame conversion), the input
+# limits, the design math, the paper's claims and the lockstep case where the clamps engage.
 FAST_TESTS = [
     "tests/test_reference.py", "tests/test_bindings.py", "tests/test_input_limits.py",
-    "tests/test_design_math.py", "tests/test_paper_claims.py",
+    "tests/test_design_math.py", "tests/test_paper_claims.py", "tests/test_adapter_frames.py",
     "tests/test_firmware_adapter.py", "-k", "not test_closed_loop_through_the_adapter",
 ]
 FAST_LOCKSTEP = "tests/test_lockstep.py::test_position_clamps_engage_in_lockstep_with_large_position_errors"
@@ -109,10 +109,13 @@ MUTANTS: List[Mutant] = [
              "float pitch_part = torque_nm[1] / (4.0f * c->derived.mix_arm);"),
             (MIX, "float yaw_part = torque_nm[2] * c->derived.inv_4kappa;",
              "float yaw_part = torque_nm[2] / (4.0f * c->params.thrust_to_torque_m);"),
+            (MIX, "    const float inv_fmax = c->derived.inv_motor_thrust_max;\n", ""),
             (MIX, "motor[i] = force[i] * inv_fmax;", "motor[i] = force[i] / fmax;"),
             (CTRL, "w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];",
              "w2[i] -= c->applied_torque_nm[i] / p->inertia_kgm2[i];")],
-           COST_GATE, extra_tests=[COST_GATE]),
+           # the cost gate's cycle estimate (branch cost-measure) is what catches this one;
+           # the instruction count alone moves by +0.4 %, inside its 3 % margin
+           "test_cycle_estimate_budget", extra_tests=[COST_GATE]),
     # ---- hgdo_controller.c ----
     m("fault_hold_one_tick_short", "the last valid output is held fault_hold_ticks - 1 ticks",
       CTRL, "if (c->fault_ticks <= c->params.fault_hold_ticks) {",
@@ -145,7 +148,7 @@ MUTANTS: List[Mutant] = [
       "test_eso_gains_place_a_triple_pole_at_exp_minus_dt_over_eps"),
     m("ude_paper_start_is_consistent", "the UDE 'paper' start z(0) = 0 becomes z(0) = x(0)",
       OBS, "(k->kind == HGDO_OBSERVER_UDE_PAPER) ? 0.0f : x[i]", "x[i]",
-      "test_lockstep_against_c_core_on_synthetic_flight"),
+      "paper_ude_starts_at_x0_over_tau"),
     m("ref_filter_yaw_not_wrapped", "the yaw reference goes the long way round across pi",
       OBS, "offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */",
       "/* yaw offset not wrapped */",
@@ -160,17 +163,18 @@ MUTANTS: List[Mutant] = [
       "test_lockstep_against_c_core_on_synthetic_flight"),
     m("yaw_error_not_wrapped", "the attitude law's yaw error is not wrapped to [-pi, pi]",
       SMC, "e = hgdo_wrap_pi(e); /* yaw error the short way round */",
-      "/* yaw error not wrapped */", "test_lockstep_against_c_core_on_synthetic_flight"),
+      "/* yaw error not wrapped */", "attitude_yaw_error_takes_the_short_way"),
     # ---- hgdo_mixer.c ----
     m("mixer_yaw_sign_m2", "M2 takes -yaw instead of +yaw",
       MIX, "mix[1] = rp[1] + yaw_part;", "mix[1] = rp[1] - yaw_part;",
       "motor_order_and_signs_follow_the_firmware"),
-    m("mixer_collective_upper_bound_ignored", "the collective may push a motor above fmax",
-      MIX, "float collective_hi = fmax - mix_max;", "float collective_hi = fmax;",
-      "desaturation_keeps_limits_and_priority"),
+    m("mixer_collective_upper_bound_halved", "the collective's upper bound counts half the top "
+      "motor's share (the final clip then eats the torque)",
+      MIX, "float collective_hi = fmax - mix_max;", "float collective_hi = fmax - 0.5f * mix_max;",
+      "collective_gives_way_so_the_top_motor_is_exactly_at_fmax"),
     m("mixer_rp_desat_overscaled", "roll/pitch desaturation scales 10 % further than needed",
       MIX, "float scale = fmax / rp_spread;", "float scale = 0.9f * fmax / rp_spread;",
-      "desaturation_keeps_limits_and_priority"),
+      "rp_desaturation_uses_the_whole_motor_range"),
     m("plus_mixer_yaw_torque_sign", "the '+' mixer reports the applied yaw torque negated",
       MIX, "torque_applied_nm[2] = kq_over_kt * (force[0] - force[1] + force[2] - force[3]);",
       "torque_applied_nm[2] = kq_over_kt * (force[1] - force[0] + force[3] - force[2]);",
@@ -185,11 +189,12 @@ MUTANTS: List[Mutant] = [
       "ref_filter_yaw_takes_the_short_way"),
     m("flag_bits_collide", "HGDO_FLAG_TILT_LIMIT shares its bit with UZ_FLOOR",
       HEADER, "HGDO_FLAG_TILT_LIMIT = 8,", "HGDO_FLAG_TILT_LIMIT = 4,",
-      "step_reports_every_clamp_on_the_outer_tick"),
+      "uz_floor_raises_uz_to_exactly_uz_min"),
     # ---- firmware_patch/src/hgdo_adapter.c ----
     m("adapter_legacy_pitch_sign", "attitude setpoints' pitch taken without the legacy sign",
       ADAPTER, "sp->eta_rad[1] = -s->attitude.pitch * DEG_TO_RAD;",
-      "sp->eta_rad[1] = s->attitude.pitch * DEG_TO_RAD;", "test_setpoint_modes"),
+      "sp->eta_rad[1] = s->attitude.pitch * DEG_TO_RAD;",
+      "test_known_attitude_proves_pitch_sign_and_quaternion_order"),
     m("adapter_quaternion_order", "the state quaternion read as w, x, y, z instead of x, y, z, w",
       ADAPTER, "float x = q->x, y = q->y, z = q->z, w = q->w;",
       "float x = q->w, y = q->x, z = q->y, w = q->z;",
@@ -200,7 +205,7 @@ MUTANTS: List[Mutant] = [
       "test_firmware_input_limit_rejects_above_and_accepts_below"),
     m("adapter_body_velocity_rotation_sign", "body-frame velocity setpoints rotated by -yaw",
       ADAPTER, "vel[0] = c * vx - sn * vy;", "vel[0] = c * vx + sn * vy;",
-      "test_setpoint_modes"),
+      "test_body_frame_velocity_setpoint_is_rotated_by_the_measured_yaw"),
     m("adapter_legacy_thrust_scale", "legacy thrust scaled to 2 motors' worth instead of 4",
       ADAPTER, "s->thrust / LEGACY_THRUST_FULL_SCALE * 4.0f * adapter.params.motor_thrust_max_n",
       "s->thrust / LEGACY_THRUST_FULL_SCALE * 2.0f * adapter.params.motor_thrust_max_n",

@@ -7,11 +7,13 @@ The limit values are read from the #defines in the C source (one place), and the
 that every define is mapped to a field and every float field to a define, so neither a new
 limit nor a new input field can go unprobed.
 
-The adapter has no limits of its own: it converts units (gyro deg/s, setpoint angles deg, the
-legacy 0..65535 thrust scale) and the core checks the converted values. So the firmware-side
-limits are the core's after that conversion. Its attitude comes from the state quaternion
-through atan2/asin, bounded by pi, far inside the 100 rad angle limit: the angle limit is
-reachable only through the setpoint (roll/pitch/yaw in degrees).
+The adapter converts units (gyro deg/s, setpoint angles deg, the legacy 0..65535 thrust
+scale) and the core checks the converted values, so the firmware-side limits are the core's
+after that conversion. Its attitude comes from the state quaternion through atan2/asin,
+bounded by pi, far inside the 100 rad angle limit: the angle limit is reachable only through
+the setpoint (roll/pitch/yaw in degrees). Limits the adapter defines itself (a #define named
+*_LIMIT_* or *_TOLERANCE in hgdo_adapter.c: a quaternion norm tolerance, a yaw-rate limit) are
+probed the same way when present; an unknown one fails the coverage test.
 """
 import math
 import pathlib
@@ -202,3 +204,61 @@ def test_firmware_input_limit_rejects_above_and_accepts_below(field):
                                         sign * OUTSIDE * limit_fw)
         assert kind == mode
         assert status == lib.HGDO_ERR_INPUT, (field, sign * OUTSIDE)
+
+
+# ---- limits of the adapter's own -------------------------------------------------------------
+
+ADAPTER_SOURCE = (ROOT / "firmware_patch" / "src" / "hgdo_adapter.c").read_text()
+ADAPTER_DEFINE = re.compile(r"^#define\s+(\w*(?:LIMIT|TOLERANCE)\w*)\s+([0-9.eE+-]+)f?\s", re.M)
+ADAPTER_LIMITS = {name: float(value) for name, value in ADAPTER_DEFINE.findall(ADAPTER_SOURCE)}
+
+
+def _scaled_quaternion(target, norm_sq_minus_one):
+    """Identity-ish unit quaternion (a 0.3 rad roll) scaled so |q|^2 - 1 = norm_sq_minus_one."""
+    half = 0.15
+    k = math.sqrt(1.0 + norm_sq_minus_one)
+    target.x, target.y, target.z, target.w = k * math.sin(half), 0.0, 0.0, k * math.cos(half)
+
+
+def _probe_state_quaternion(fw, value):
+    _scaled_quaternion(fw.state.attitudeQuaternion, value)
+
+
+def _probe_setpoint_quaternion(fw, value):
+    fwm.fill_setpoint(fw.setpoint, Setpoint("attitude", thrust_n=0.3))
+    fw.setpoint.mode.quat = fwm.lib.modeAbs
+    _scaled_quaternion(fw.setpoint.attitudeQuaternion, value)
+
+
+def _probe_yaw_rate(fw, value):
+    fw.setpoint.mode.yaw = fwm.lib.modeVelocity
+    fw.setpoint.attitudeRate.yaw = value
+
+
+# define -> probes (each sets one firmware field to a signed multiple of the limit)
+ADAPTER_PROBES = {
+    "QUATERNION_NORM_SQ_TOLERANCE": [_probe_state_quaternion, _probe_setpoint_quaternion],
+    "YAW_RATE_LIMIT_DEGPS": [_probe_yaw_rate],
+}
+
+
+def test_every_adapter_limit_define_has_a_probe():
+    assert set(ADAPTER_LIMITS) <= set(ADAPTER_PROBES), sorted(set(ADAPTER_LIMITS) - set(ADAPTER_PROBES))
+
+
+@pytest.mark.parametrize("name,probe", [(n, p) for n, ps in ADAPTER_PROBES.items() for p in ps],
+                         ids=[f"{n}-{p.__name__[7:]}" for n, ps in ADAPTER_PROBES.items()
+                              for p in ps])
+def test_adapter_own_limit_rejects_above_and_accepts_below(name, probe):
+    if name not in ADAPTER_LIMITS:
+        pytest.skip(f"{name} is not defined by this adapter")
+    limit = ADAPTER_LIMITS[name]
+    for sign in (1.0, -1.0):
+        for factor, status in ((INSIDE, lib.HGDO_OK), (OUTSIDE, lib.HGDO_ERR_INPUT)):
+            fw = fwm.FirmwareController("crazyflie")
+            fwm.fill_state(fw.state, fw.sensors, (0.0, 0.0, 0.5), (0.0, 0.0, 0.0),
+                           (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            fwm.fill_setpoint(fw.setpoint, Setpoint("position", position_m=(0.0, 0.0, 0.5)))
+            probe(fw, sign * factor * limit)
+            fw.step(1)
+            assert int(fw.core_output()["status"]) == status, (name, sign * factor)

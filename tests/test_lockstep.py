@@ -124,18 +124,23 @@ def test_c_matches_reference_over_a_40_s_flight(case):
 
 # ---- the position loop's clamps, engaged ----------------------------------------------------
 
-# Jumps of 5-18 m between waypoints every 3 s: far below (u_z floor), far above (thrust
-# clamp), far sideways (tilt cone), mostly several at once. None of the flights above engages
-# the floor or the cone at all.
-CLAMP_WAYPOINTS = [(0.0, 0.0, 0.5), (5.0, -4.0, 0.5), (5.0, -4.0, 10.0), (-3.0, 2.0, -8.0),
-                   (3.0, 3.0, 6.0), (-4.0, -2.0, -6.0), (0.0, 0.0, 0.5)]
+# Jumps of 5-18 m between waypoints every 3 s from a hover at (0, 0, 0.5): far sideways (tilt
+# cone), far above (thrust clamp), far below (u_z floor), mostly several at once. None of the
+# flights above engages the floor or the cone at all. The first jump is at t = 0: a still hover
+# replayed open loop turns float32 rounding into a bias that the HGDO + SMC integrator ramps
+# (seen 7.5e-5 m/s^2 per second of hover with the motor dead zone of branch core-safety), which
+# would measure the hover, not the clamps.
+CLAMP_START = (0.0, 0.0, 0.5)
+CLAMP_WAYPOINTS = [(5.0, -4.0, 0.5), (5.0, -4.0, 10.0), (-3.0, 2.0, -8.0), (3.0, 3.0, 6.0),
+                   (-4.0, -2.0, -6.0), (0.0, 0.0, 0.5)]
 CLAMP_PERIOD_S = 3.0
 # s1 = e' + lambda e reaches |s1| = 45 m/s here, where one float32 ulp is 3.8e-6: the table's
 # 5e-8 is stated for |s1| <= 0.5 m/s, so this case gets the same few-ulp budget at its own
-# magnitude (x400 -> 2e-5; seen 5.9e-6). Every other field keeps the table's tolerance.
+# magnitude (x400 -> 2e-5; seen 5.7e-6). Every other field keeps the table's tolerance (the
+# closest: eta_ref_ddot seen 3.8e-4 of 5e-4).
 CASE_SCALE["clamps"] = {"s1": 400.0}
-# fraction of outer (position-loop) ticks with each clamp engaged; seen: floor 0.158, cone
-# 0.222, thrust clamp 0.240. The bound asks for a good fraction, not the exact figure.
+# fraction of outer (position-loop) ticks with each clamp engaged; seen: floor 0.184, cone
+# 0.266, thrust clamp 0.280. The bound asks for a good fraction, not the exact figure.
 MIN_CLAMP_FRACTION = 0.10
 
 
@@ -148,7 +153,7 @@ def test_position_clamps_engage_in_lockstep_with_large_position_errors():
     params = Params.preset("crazyflie")
     duration = CLAMP_PERIOD_S * len(CLAMP_WAYPOINTS)
     flight = sim.fly(params, PlantParams.crazyflie(), duration, clamp_waypoints,
-                     record_inputs=True)
+                     start_position=CLAMP_START, record_inputs=True)
     c_out = Controller(params).run_batch(flight.measurements, flight.setpoints, first_tick=1)
     ref_out = ReferenceController(params).run(flight.measurements, flight.setpoints,
                                               first_tick=1)
@@ -174,5 +179,5 @@ def test_position_clamps_engage_in_lockstep_with_large_position_errors():
     thrust = c_out["thrust_cmd_n"][clamp]
     assert np.all((thrust == np.float32(params.thrust_max_n))
                   | (thrust == np.float32(params.thrust_min_n)))
-    # and the vehicle got back: within 0.5 m of the last waypoint after its 3 s
+    # and the vehicle got back from 6 m away: within 0.5 m of the last waypoint after 3 s
     assert np.linalg.norm(flight.position[-1] - CLAMP_WAYPOINTS[-1]) < 0.5

@@ -6,6 +6,7 @@ fast tests, and print which mutants the tests kill (and by which test) and which
     python tools/mutants.py --list          # names, files and what each one breaks
     python tools/mutants.py --only tilt_cone_removed uz_floor_removed
     python tools/mutants.py --keep          # keep the temporary tree (path printed)
+    python tools/mutants.py --check         # only check every pattern still matches once
 
 Run by hand from the project's virtual environment (pip install -e '.[test]'); needs cmake and
 a C compiler. The working tree is never touched: its tracked and untracked (not ignored) files
@@ -195,9 +196,9 @@ MUTANTS: List[Mutant] = [
       ADAPTER, "sp->eta_rad[1] = -s->attitude.pitch * DEG_TO_RAD;",
       "sp->eta_rad[1] = s->attitude.pitch * DEG_TO_RAD;",
       "test_known_attitude_proves_pitch_sign_and_quaternion_order"),
-    m("adapter_quaternion_order", "the state quaternion read as w, x, y, z instead of x, y, z, w",
-      ADAPTER, "float x = q->x, y = q->y, z = q->z, w = q->w;",
-      "float x = q->w, y = q->x, z = q->y, w = q->z;",
+    m("adapter_quaternion_pitch_components", "pitch from the quaternion's x and y swapped",
+      ADAPTER, "float sin_pitch = 2.0f * (w * y - z * x);",
+      "float sin_pitch = 2.0f * (w * x - z * y);",
       "test_known_attitude_proves_pitch_sign_and_quaternion_order"),
     m("adapter_gyro_z_not_converted", "gyro z passed in deg/s (not converted to rad/s)",
       ADAPTER, "m->gyro_radps[2] = sensors->gyro.z * DEG_TO_RAD;",
@@ -362,6 +363,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--list", action="store_true", help="list the mutants and exit")
     ap.add_argument("--only", nargs="+", metavar="NAME", help="run only these mutants")
     ap.add_argument("--keep", action="store_true", help="keep the temporary tree")
+    ap.add_argument("--check", action="store_true",
+                    help="only check that every mutant's pattern matches exactly once")
     args = ap.parse_args(argv)
     mutants = MUTANTS
     if args.only:
@@ -388,6 +391,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print("stale mutants (their pattern no longer matches exactly once):")
             print("\n".join("  " + p for p in problems))
             return 2
+        if args.check:
+            print(f"all {len(mutants)} mutants' patterns match exactly once")
+            return 0
         prepare_cffi_dir(tree)
         r = run(["cmake", "-S", str(tree), "-B", str(build_dir)], tree)
         if r.returncode != 0:

@@ -191,7 +191,8 @@ def _firmware_status(member, mode, value):
     return int(fw.core_output()["status"]), fw.setpoint_kind()
 
 
-@pytest.mark.parametrize("field", FIRMWARE_FIELDS, ids=[_firmware_label(f) for f in FIRMWARE_FIELDS])
+@pytest.mark.parametrize("field", FIRMWARE_FIELDS,
+                         ids=[_firmware_label(f) for f in FIRMWARE_FIELDS])
 def test_firmware_input_limit_rejects_above_and_accepts_below(field):
     struct_name, path, component, limit_name, scale, mode, both_signs = field
     limit_fw = LIMITS[limit_name] * scale
@@ -243,7 +244,8 @@ ADAPTER_PROBES = {
 
 
 def test_every_adapter_limit_define_has_a_probe():
-    assert set(ADAPTER_LIMITS) <= set(ADAPTER_PROBES), sorted(set(ADAPTER_LIMITS) - set(ADAPTER_PROBES))
+    unprobed = sorted(set(ADAPTER_LIMITS) - set(ADAPTER_PROBES))
+    assert not unprobed, f"adapter limits without a probe: {unprobed}"
 
 
 @pytest.mark.parametrize("name,probe", [(n, p) for n, ps in ADAPTER_PROBES.items() for p in ps],

@@ -2,7 +2,7 @@
 """Mutation run: apply named deliberate bugs to a temporary copy of the tree, rebuild, run the
 fast tests, and print which mutants the tests kill (and by which test) and which survive.
 
-    python tools/mutants.py                 # every mutant (about 20-30 s each)
+    python tools/mutants.py                 # every mutant (9-26 s each measured, 10 min all)
     python tools/mutants.py --list          # names, files and what each one breaks
     python tools/mutants.py --only tilt_cone_removed uz_floor_removed
     python tools/mutants.py --keep          # keep the temporary tree (path printed)
@@ -37,15 +37,17 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
-# The fast pytest subset (about 10-15 s on an idle 2-core machine): units, bindings, the
-# firmware adapter without its 40 s closed-loop flight (and its frame conversion), the input
-# limits, the design math, the paper's claims and the lockstep case where the clamps engage.
+# The fast pytest subset (17 s unmutated, with the C tests and the rebuild): units, bindings,
+# the firmware adapter without its 40 s closed-loop flight (and its frame conversion), the
+# input limits, the design math, the paper's claims and the lockstep case where the clamps
+# engage.
 FAST_TESTS = [
     "tests/test_reference.py", "tests/test_bindings.py", "tests/test_input_limits.py",
     "tests/test_design_math.py", "tests/test_paper_claims.py", "tests/test_adapter_frames.py",
     "tests/test_firmware_adapter.py", "-k", "not test_closed_loop_through_the_adapter",
 ]
-FAST_LOCKSTEP = "tests/test_lockstep.py::test_position_clamps_engage_in_lockstep_with_large_position_errors"
+FAST_LOCKSTEP = ("tests/test_lockstep.py::"
+                 "test_position_clamps_engage_in_lockstep_with_large_position_errors")
 COST_GATE = "tests/test_cost_budget.py"
 
 SMC = "csrc/hgdo_smc.c"
@@ -98,7 +100,8 @@ MUTANTS: List[Mutant] = [
            "reference model alike",
            [(OBS, "k->eso_l2 = 1.5f * q * q * (1.0f + p) / dt_s;",
              "k->eso_l2 = 1.53f * q * q * (1.0f + p) / dt_s;"),
-            (REFERENCE, "1.5 * (1.0 - p) ** 2 * (1.0 + p) / dt", "1.53 * (1.0 - p) ** 2 * (1.0 + p) / dt")],
+            (REFERENCE, "1.5 * (1.0 - p) ** 2 * (1.0 + p) / dt",
+             "1.53 * (1.0 - p) ** 2 * (1.0 + p) / dt")],
            "test_eso_gains_place_a_triple_pole_at_exp_minus_dt_over_eps"),
     Mutant("reciprocals_replaced_by_divisions", "the precomputed 1/mu, 1/(4a), 1/(4 kappa), "
            "1/fmax and 1/J replaced by divisions (same results to rounding, more cycles)",
@@ -127,7 +130,8 @@ MUTANTS: List[Mutant] = [
       "hgdo_magnitude_bits(sp->yaw_rad) <= position",
       "test_core_input_limit_rejects_above_and_accepts_below"),
     m("null_setpoint_keeps_state", "the null setpoint zeroes the motors but resets nothing",
-      CTRL, "        hgdo_reset(c);\n        for (int i = 0; i < 4; i++) {\n            out->motor[i] = 0.0f;",
+      CTRL, "        hgdo_reset(c);\n        for (int i = 0; i < 4; i++) {\n"
+            "            out->motor[i] = 0.0f;",
       "        for (int i = 0; i < 4; i++) {\n            out->motor[i] = 0.0f;",
       "null_setpoint_cuts_and_resets"),
     m("motor_model_mean_weight_wrong", "the motor model's interval mean is not divided by dt/tau",
@@ -434,8 +438,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             rows.append((mu, status, res))
             shown = ", ".join(short(k) for k in res.killers[:3])
             more = f" (+{len(res.killers) - 3} more)" if len(res.killers) > 3 else ""
-            guard = "" if status != "killed" else (
-                "  [guard ok]" if guarded(mu, res.killers) else f"  [guard {mu.guard} did NOT fail]")
+            guard = ""
+            if status == "killed":
+                guard = "  [guard ok]" if guarded(mu, res.killers) else \
+                    f"  [guard {mu.guard} did NOT fail]"
             print(f"{status:<10s} {mu.name:<44s} {res.seconds:4.0f} s  {shown}{more}{guard}",
                   flush=True)
             if res.build_error:

@@ -30,7 +30,8 @@ typedef struct {
     double h, inv_m, g, kxy_m, kz_m, fmax;
     double cj[3], ij[3];
     double e_half, e_dt;
-    int lag, ge, cp;
+    double t;             /* time since the start [s] (plant.py Plant.t) */
+    int lag, ge, cp, sag;
     /* held inputs */
     double Fc[4];
     double c[6];          /* ax0, ay0, az0, tex, tey, tez */
@@ -44,8 +45,17 @@ static int plant_setup(plant_t *pl, const hgdo_sim_config_t *cfg)
 {
     if (!(cfg->dt > 0.0) || cfg->substeps < 1 || !(cfg->mass > 0.0) ||
         !(cfg->inertia[0] > 0.0) || !(cfg->inertia[1] > 0.0) || !(cfg->inertia[2] > 0.0) ||
-        !(cfg->motor_tau >= 0.0) || cfg->state_hold_ticks < 1) {
+        !(cfg->motor_tau >= 0.0) || cfg->state_hold_ticks < 1 ||
+        !(cfg->thrust_min_per_motor >= 0.0) || !(cfg->battery_sag_per_s >= 0.0) ||
+        !(cfg->battery_sag_load >= 0.0) || !(cfg->battery_sag_load < 1.0) ||
+        !(cfg->estimate_tau >= 0.0) || !(cfg->gyro_lpf_hz >= 0.0) ||
+        !(cfg->gyro_lpf_hz * cfg->dt < 0.5)) {
         return -1;
+    }
+    for (int i = 0; i < 4; i++) {
+        if (!(cfg->motor_scale[i] > 0.0) || !isfinite(cfg->motor_scale[i])) {
+            return -1;
+        }
     }
     memset(pl, 0, sizeof *pl);
     pl->cfg = cfg;
@@ -69,6 +79,7 @@ static int plant_setup(plant_t *pl, const hgdo_sim_config_t *cfg)
     }
     pl->ge = cfg->ground_effect != 0;
     pl->cp = cfg->cp_height != 0.0;
+    pl->sag = cfg->battery_sag_per_s > 0.0 || cfg->battery_sag_load > 0.0;
     return 0;
 }
 
@@ -76,6 +87,8 @@ static int plant_setup(plant_t *pl, const hgdo_sim_config_t *cfg)
 static void plant_inputs(plant_t *pl, const double u[4], const double f[3], const double t[3],
                          const double wind[3])
 {
+    const hgdo_sim_config_t *cfg = pl->cfg;
+    double us[4];
     for (int i = 0; i < 4; i++) {
         double x = u[i];
         if (!isfinite(x) || x < 0.0) {
@@ -83,7 +96,24 @@ static void plant_inputs(plant_t *pl, const double u[4], const double f[3], cons
         } else if (x > 1.0) {
             x = 1.0;
         }
-        pl->Fc[i] = x * pl->fmax;
+        us[i] = x;
+    }
+    /* dead zone, battery cap, per-motor factor (plant.py Plant._rotor_commands) */
+    double cap = pl->fmax;
+    if (pl->sag) {
+        double avail = 1.0 - cfg->battery_sag_per_s * pl->t -
+                       cfg->battery_sag_load * ((us[0] + us[1] + us[2] + us[3]) * 0.25);
+        cap = ((avail > 0.0) ? avail : 0.0) * pl->fmax;
+    }
+    for (int i = 0; i < 4; i++) {
+        double f = us[i] * pl->fmax;
+        if (f < cfg->thrust_min_per_motor) {
+            f = 0.0;
+        }
+        if (f > cap) {
+            f = cap;
+        }
+        pl->Fc[i] = f * cfg->motor_scale[i];
     }
     double im = pl->inv_m;
     pl->c[0] = f[0] * im + pl->kxy_m * wind[0];
@@ -205,7 +235,7 @@ static void stage_wrench(const plant_t *pl, const double *s, const double dF[4],
 }
 
 /* One step of dt with the held inputs (plant.py Plant.step). */
-static void plant_step(const plant_t *pl, hgdo_sim_state_t *st)
+static void plant_step(plant_t *pl, hgdo_sim_state_t *st)
 {
     double s[NS], s2[NS], k1[NS], k2[NS], k3[NS], k4[NS];
     double h = pl->h, hh = 0.5 * h, h6 = h / 6.0;
@@ -285,6 +315,7 @@ static void plant_step(const plant_t *pl, hgdo_sim_state_t *st)
     } else {
         memcpy(st->F, pl->Fc, 4 * sizeof(double));
     }
+    pl->t += pl->cfg->dt;
 }
 
 /* ---- read-outs (plant.py properties) -------------------------------------------------- */
@@ -549,6 +580,9 @@ void hgdo_sim_config_default(hgdo_sim_config_t *cfg)
     cfg->state_hold_ticks = 1;
     cfg->first_tick = 1u;
     cfg->diverge_m = 1.0e3;
+    for (int i = 0; i < 4; i++) {
+        cfg->motor_scale[i] = 1.0;
+    }
 }
 
 int64_t hgdo_sim_fly(const hgdo_sim_config_t *cfg, hgdo_sim_state_t *state,
@@ -575,20 +609,51 @@ int64_t hgdo_sim_fly(const hgdo_sim_config_t *cfg, hgdo_sim_state_t *state,
     memset(&sensors, 0, sizeof sensors);
     memset(&fw_state, 0, sizeof fw_state);
     double pos[3] = {0.0, 0.0, 0.0}, vel[3] = {0.0, 0.0, 0.0}, eta[3] = {0.0, 0.0, 0.0};
+    /* sensing chain (plant.py Sensing): lagged estimate, gyro biquad in direct form II */
+    int lag_est = cfg->estimate_tau > 0.0, lpf = cfg->gyro_lpf_hz > 0.0;
+    double c_est = lag_est ? 1.0 - exp(-cfg->dt / cfg->estimate_tau) : 1.0;
+    double est_p[3], est_v[3], gd1[3] = {0.0, 0.0, 0.0}, gd2[3] = {0.0, 0.0, 0.0};
+    double b0 = 0.0, b1 = 0.0, b2 = 0.0, a1 = 0.0, a2 = 0.0;
+    memcpy(est_p, state->p, sizeof est_p);
+    memcpy(est_v, state->v, sizeof est_v);
+    if (lpf) {
+        double ohm = tan(SIM_PI * cfg->gyro_lpf_hz * cfg->dt);
+        double c = 1.0 + 2.0 * cos(SIM_PI / 4.0) * ohm + ohm * ohm;
+        b0 = ohm * ohm / c;
+        b1 = 2.0 * b0;
+        b2 = b0;
+        a1 = 2.0 * (ohm * ohm - 1.0) / c;
+        a2 = (1.0 - 2.0 * cos(SIM_PI / 4.0) * ohm + ohm * ohm) / c;
+    }
     for (int64_t k = 0; k < n; k++) {
         double s[NS], d[NS];
+        if (lag_est) {
+            for (int i = 0; i < 3; i++) {
+                est_p[i] = est_p[i] + c_est * (state->p[i] - est_p[i]);
+                est_v[i] = est_v[i] + c_est * (state->v[i] - est_v[i]);
+            }
+        }
         if (k % cfg->state_hold_ticks == 0) {
             eta_from_q(state->q, eta);
             const double *np_ = row3(in->noise_pos, k), *nv = row3(in->noise_vel, k);
             const double *ne = row3(in->noise_eta, k);
+            const double *sp_ = lag_est ? est_p : state->p, *sv = lag_est ? est_v : state->v;
             for (int i = 0; i < 3; i++) {
-                pos[i] = state->p[i] + np_[i];
-                vel[i] = state->v[i] + nv[i];
+                pos[i] = sp_[i] + np_[i];
+                vel[i] = sv[i] + nv[i];
                 eta[i] = eta[i] + ne[i];
             }
         }
         const double *ng = row3(in->noise_gyro, k);
         double gyro[3] = {state->w[0] + ng[0], state->w[1] + ng[1], state->w[2] + ng[2]};
+        if (lpf) {
+            for (int i = 0; i < 3; i++) {
+                double d0 = gyro[i] - gd1[i] * a1 - gd2[i] * a2;
+                gyro[i] = d0 * b0 + gd1[i] * b1 + gd2[i] * b2;
+                gd2[i] = gd1[i];
+                gd1[i] = d0;
+            }
+        }
         state_deriv(&pl, state, s, d); /* plant.acceleration at the held inputs */
         fill_state(&fw_state, &sensors, pos, vel, eta, gyro, d + 3);
         fill_setpoint(&setpoint, in, k);

@@ -15,11 +15,16 @@
  *    fan_origin, r the distance from the axis), 0 behind the fan; p is the position at the
  *    start of the tick, held over it;
  *  - drag acting at a centre of pressure cp_height above the centre of mass (body z), which
- *    turns wind into a body torque [0, 0, h] x (R^T F_drag).
+ *    turns wind into a body torque [0, 0, h] x (R^T F_drag);
+ *  - the vehicle's non-idealities: a motor dead zone (command below thrust_min_per_motor gives
+ *    no force), battery sag capping each rotor at a = 1 - sag_per_s t - sag_load mean(u) of
+ *    its maximum, a per-motor thrust factor; a first-order lag of the position/velocity
+ *    estimate (every tick, before the sampling) and the firmware's two-pole gyro low-pass.
  *
  * Per 1 kHz tick k (the order of hgdo.sim.fly with FirmwareDriver):
- *  1. measurement: position, velocity, Euler angles sampled every state_hold_ticks ticks (plus
- *     noise_pos/vel/eta[k] on those ticks), gyro = omega + noise_gyro[k] every tick;
+ *  1. measurement: position, velocity (the lagged estimate if estimate_tau > 0), Euler angles
+ *     sampled every state_hold_ticks ticks (plus noise_pos/vel/eta[k] on those ticks),
+ *     gyro = omega + noise_gyro[k] every tick (then low-passed if gyro_lpf_hz > 0);
  *  2. firmware units (hgdo.firmware.fill_state/fill_setpoint): degrees and the legacy pitch
  *     sign, the x,y,z,w quaternion from the measured angles, deg/s, accelerations in g;
  *     setpoint as the high-level commander sends it (x/y/z/yaw modeAbs) or the null setpoint;
@@ -35,7 +40,7 @@
 #include <stdint.h>
 
 /* HGDO_SIM_CDEF_BEGIN */
-enum { HGDO_SIM_LAYOUT_VERSION = 1 };
+enum { HGDO_SIM_LAYOUT_VERSION = 2 };
 
 /** Plant, environment and measurement configuration (SI units). */
 typedef struct {
@@ -67,6 +72,13 @@ typedef struct {
     int32_t state_hold_ticks;   /* position/velocity/angles refreshed every this many ticks */
     uint32_t first_tick;        /* stabilizerStep of tick 0 (the firmware starts at 1) */
     double diverge_m;           /* stop when |p| exceeds this or the state is not finite [m] */
+    /* the vehicle's non-idealities (plant.py PlantParams / SensorModel), 0 = off */
+    double thrust_min_per_motor;/* motor dead zone: a command below it gives no force [N] */
+    double battery_sag_per_s;   /* maximum force lost per second of flight [1/s] */
+    double battery_sag_load;    /* maximum force lost at mean command 1 [-] */
+    double motor_scale[4];      /* per-motor thrust factor [-] (default 1) */
+    double estimate_tau;        /* first-order lag of the position/velocity estimate [s] */
+    double gyro_lpf_hz;         /* two-pole Butterworth low-pass on the gyro [Hz] */
 } hgdo_sim_config_t;
 
 /** Plant state: position, velocity (world), quaternion w,x,y,z, body rate, rotor forces. */

@@ -7,12 +7,15 @@ import numpy as np
 import pytest
 
 from hgdo import fastsim, scenarios, sim
-from hgdo.plant import Plant, PlantParams
+from hgdo.plant import Plant, PlantParams, Sensing
 
 PLANTS = {
     "paper": PlantParams.paper(),
     "crazyflie": PlantParams.crazyflie(),                 # motor lag, drag
     "plus_substeps": PlantParams.paper(geometry="plus", motor_tau=0.02, k_xy=5.7e-3),
+    # dead zone, battery sag (fast enough to cap within the 3 s), per-motor spread
+    "realistic": PlantParams.crazyflie_realistic(battery_sag_per_s=0.05,
+                                                 motor_scale=(1.05, 0.95, 1.0, 0.9)),
 }
 
 
@@ -51,6 +54,31 @@ def test_c_plant_matches_plant_py(name):
         scale = np.maximum(np.abs(want), 1.0)
         assert np.max(np.abs(got - want) / scale) < 1e-9
     assert np.ptp(ref[:, 2]) > 0.01 and np.ptp(ref[:, 13]) > 0.001  # it moved
+    if name == "realistic":   # the non-idealities were exercised, not only switched on
+        cmd = np.clip(motor, 0.0, 1.0) * pp.thrust_max_per_motor
+        t = np.arange(n) * 1e-3
+        cap = (1.0 - pp.battery_sag_per_s * t - pp.battery_sag_load * np.clip(
+            motor, 0.0, 1.0).mean(axis=1)) * pp.thrust_max_per_motor
+        assert np.mean(cmd > cap[:, None]) > 0.05    # the battery capped the motors
+
+
+def test_dead_zone_battery_cap_and_motor_scale_act_on_the_rotor_force():
+    """One step without lag: a command below THRUST_MIN gives 0 N, one above the battery's
+    cap gives the cap, and each rotor gets its factor; the C plant agrees with plant.py."""
+    pp = PlantParams.crazyflie_realistic(motor_tau=0.0, motor_scale=(1.0, 1.1, 1.0, 0.9))
+    u = np.array([[0.05, 0.5, 0.99, 1.0]])      # 0.006 N is inside the 0.0128 N dead zone
+    states, _, _ = fastsim.run_plant(pp, u)
+    mean_u = float(u.mean())
+    cap = (1.0 - pp.battery_sag_load * mean_u) * pp.thrust_max_per_motor
+    expected = [0.0, 0.5 * 0.12 * 1.1, cap, cap * 0.9]
+    np.testing.assert_allclose(states[0, 13:17], expected, rtol=1e-12)
+    plant = Plant(pp)
+    plant.step(u[0])
+    np.testing.assert_allclose(plant.rotor_forces, expected, rtol=1e-12)
+    with pytest.raises(ValueError, match="motor_scale"):
+        PlantParams.crazyflie(motor_scale=(1.0, 1.0, 0.0, 1.0))
+    with pytest.raises(ValueError, match="battery_sag_load"):
+        PlantParams.crazyflie(battery_sag_load=1.0)
 
 
 @pytest.mark.parametrize("preset, pp, kwargs", [
@@ -82,6 +110,46 @@ def test_fast_flight_matches_the_python_loop_through_the_adapter(preset, pp, kwa
     np.testing.assert_array_equal(fast.status, slow.status)
     np.testing.assert_allclose(fast.d1_true, slow.d1_true, rtol=0, atol=1e-6)
     assert not fast.diverged and fast.ticks_flown == 2000
+
+
+def test_fast_flight_matches_the_python_loop_with_the_vehicle_non_idealities():
+    """The realistic plant (dead zone, battery sag, per-motor spread) and sensing chain
+    (estimate lagging 20 ms, 80 Hz gyro low-pass) flown both ways: the same tolerances as
+    the flight test above (the same operations in the same order in C and Python)."""
+    pp = PlantParams.crazyflie_realistic(motor_scale=(1.03, 0.97, 1.0, 1.02))
+    kwargs = dict(state_rate_hz=100, noise=sim.SensorNoise.crazyflie(), seed=3,
+                  sensing=fastsim.SensorModel.crazyflie())
+    force = sim.sinusoidal_force(pp.mass)
+    slow = sim.fly(None, pp, 1.5, sim.lemniscate, force_fn=force,
+                   driver=sim.FirmwareDriver("crazyflie"), **kwargs)
+    fast = fastsim.fly(pp, 1.5, sim.lemniscate, preset="crazyflie", force=force, **kwargs)
+    for name in ("position", "velocity", "eta", "omega"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0,
+                                   atol=1e-9, err_msg=name)
+    for name in ("motor", "dhat1", "dhat2", "thrust"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0,
+                                   atol=1e-6, err_msg=name)
+    # and the sensing changed the flight (it is not a no-op)
+    plain = fastsim.fly(pp, 1.5, sim.lemniscate, preset="crazyflie", force=force,
+                        **dict(kwargs, sensing=None))
+    assert np.max(np.abs(plain.motor - fast.motor)) > 1e-3
+
+
+def test_sensing_filters_lag_and_low_pass():
+    """The estimate's first-order lag reaches 63 % of a step after tau; the gyro biquad has
+    unit DC gain and -3 dB at its cut-off (Butterworth), checked on the filter itself."""
+    model = fastsim.SensorModel(estimate_tau_s=0.02, gyro_lpf_hz=80.0)
+    sens = Sensing(model, 1e-3, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    for _ in range(20):
+        p, _ = sens.estimate((1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert p[0] == pytest.approx(1.0 - math.exp(-1.0), rel=1e-12)
+    b0, b1, b2, a1, a2 = model.gyro_biquad(1e-3)
+    assert (b0 + b1 + b2) / (1.0 + a1 + a2) == pytest.approx(1.0, rel=1e-12)
+    z = np.exp(-2j * np.pi * 80.0 * 1e-3)
+    gain = abs((b0 + b1 * z + b2 * z * z) / (1.0 + a1 * z + a2 * z * z))
+    assert gain == pytest.approx(1.0 / math.sqrt(2.0), rel=1e-9)
+    with pytest.raises(ValueError, match="gyro_lpf_hz"):
+        fastsim.SensorModel(gyro_lpf_hz=600.0)
 
 
 def test_vector_lemniscate_equals_sim_lemniscate():

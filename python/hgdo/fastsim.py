@@ -31,7 +31,7 @@ import numpy as np
 
 from . import firmware
 from .core import Setpoint
-from .plant import PlantParams, _wrench_coeffs, quat_from_eta
+from .plant import PlantParams, SensorModel, _wrench_coeffs, quat_from_eta
 from .sim import Flight, SensorNoise
 
 ffi, lib = firmware.ffi, firmware.lib
@@ -180,7 +180,8 @@ def noise_arrays(n: int, hold_ticks: int, noise: Optional[SensorNoise], seed: in
 
 def plant_config(plant_params: PlantParams, ground_effect: Optional[GroundEffect] = None,
                  fan: Optional[Fan] = None, cp_height_m: float = 0.0,
-                 state_hold_ticks: int = 1, substeps: int = 1):
+                 state_hold_ticks: int = 1, substeps: int = 1,
+                 sensing: Optional[SensorModel] = None):
     """A new ``hgdo_sim_config_t`` for the plant (the same fields as plant.Plant uses)."""
     pp = plant_params
     cfg = ffi.new("hgdo_sim_config_t *")
@@ -202,6 +203,13 @@ def plant_config(plant_params: PlantParams, ground_effect: Optional[GroundEffect
     cfg.k_xy = pp.k_xy
     cfg.k_z = pp.k_z
     cfg.cp_height = float(cp_height_m)
+    cfg.thrust_min_per_motor = pp.thrust_min_per_motor
+    cfg.battery_sag_per_s = pp.battery_sag_per_s
+    cfg.battery_sag_load = pp.battery_sag_load
+    cfg.motor_scale[0:4] = list(pp.motor_scale)
+    if sensing is not None:
+        cfg.estimate_tau = sensing.estimate_tau_s
+        cfg.gyro_lpf_hz = sensing.gyro_lpf_hz
     if ground_effect is not None:
         cfg.ground_effect = 1
         cfg.rotor_radius = ground_effect.rotor_radius_m
@@ -305,6 +313,7 @@ def fly(plant_params: PlantParams,
         start_on_setpoint: bool = True,
         state_rate_hz: Optional[float] = None,
         noise: Optional[SensorNoise] = None,
+        sensing: Optional[SensorModel] = None,
         seed: int = 0) -> FastFlight:
     """Fly the firmware adapter on the plant for ``duration_s`` at 1 kHz, inside C.
 
@@ -312,7 +321,8 @@ def fly(plant_params: PlantParams,
     (``force``/``torque``/``wind`` are arrays (n, 3) or functions of t; ``setpoints`` a
     :class:`Track` or a function of t), plus the position-dependent ``fan`` (with an optional
     per-tick ``fan_gust``), ``ground_effect`` and the drag's centre of pressure
-    ``cp_height_m`` [m above the centre of mass].
+    ``cp_height_m`` [m above the centre of mass], and ``sensing`` (a
+    :class:`hgdo.plant.SensorModel`: lagged estimate, gyro low-pass).
     """
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)
             and duration_s > 0):
@@ -327,7 +337,7 @@ def fly(plant_params: PlantParams,
         if start_on_setpoint:
             start_velocity = track.velocity[0]
     st = initial_state(plant_params, start_position, start_velocity, start_eta)
-    cfg = plant_config(plant_params, ground_effect, fan, cp_height_m, hold)
+    cfg = plant_config(plant_params, ground_effect, fan, cp_height_m, hold, sensing=sensing)
 
     arrays = {"force": _signal(force, n, "force"), "torque": _signal(torque, n, "torque"),
               "wind": _signal(wind, n, "wind"), "fan_gust": _signal(fan_gust, n, "fan_gust")}

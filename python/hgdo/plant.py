@@ -14,6 +14,11 @@ and integrates (SPEC section 2)::
     J w'    = -w x (J w) + tau + tau_ext_body
     F_i'    = (F_cmd_i - F_i) / motor_tau          (F = F_cmd when motor_tau = 0)
     F_cmd_i = clip(u_i, 0, 1) * thrust_max_per_motor
+    (optional, all off by default, the vehicle's own non-idealities:)
+    F_cmd_i = 0 below thrust_min_per_motor         (motor dead zone: the rotor does not spin)
+    F_cmd_i <= a(t) thrust_max_per_motor           (battery sag caps the motor)
+    a(t)    = 1 - battery_sag_per_s t - battery_sag_load mean_i clip(u_i, 0, 1)
+    F_cmd_i *= motor_scale_i                       (per-motor thrust spread)
     F_drag  = -diag(k_xy, k_xy, k_z) (v - v_wind)  (world frame)
 
 with fixed-step RK4 and the inputs held constant over each step. The rotor geometry is the
@@ -33,7 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PlantParams", "Plant", "rotor_wrench", "quat_from_eta", "eta_from_quat"]
+__all__ = ["PlantParams", "Plant", "SensorModel", "Sensing", "rotor_wrench", "quat_from_eta",
+           "eta_from_quat", "THRUST_MIN_N"]
+
+THRUST_MIN_N = 0.0128   # the firmware's THRUST_MIN per motor [N]: below it a rotor stops
 
 _GEOMETRIES = ("x", "plus")
 
@@ -63,6 +71,14 @@ class PlantParams:
         k_z: vertical linear drag coefficient [N/(m/s)] (along world z). Drag is taken in the
             world frame, not the body frame: equal at level attitude, and the difference at
             moderate tilt is far below the uncertainty of the coefficients.
+        thrust_min_per_motor: motor dead zone [N]: a commanded rotor force below it gives no
+            thrust (THRUST_MIN_N = 0.0128 N on the Crazyflie); 0 = none.
+        battery_sag_per_s: fraction of the maximum rotor force lost per second of flight
+            (the cell discharging) [1/s]; 0 = none.
+        battery_sag_load: fraction of the maximum rotor force lost at full load (mean motor
+            command 1; the cell's internal resistance) [-]. The firmware compensates the
+            supply voltage, so a command gets its force until the sagging battery caps it.
+        motor_scale: per-motor thrust factor (rotor, motor and propeller spread) [-].
     """
 
     mass: float = 0.028
@@ -78,6 +94,10 @@ class PlantParams:
     motor_tau: float = 0.0
     k_xy: float = 5.7e-3
     k_z: float = 6.4e-3
+    thrust_min_per_motor: float = 0.0
+    battery_sag_per_s: float = 0.0
+    battery_sag_load: float = 0.0
+    motor_scale: tuple = (1.0, 1.0, 1.0, 1.0)
 
     def __post_init__(self):
         # Normalise the inertia to a tuple of floats (accepts lists / arrays) before checking.
@@ -88,10 +108,19 @@ class PlantParams:
         if len(inertia) != 3:
             raise ValueError("inertia: must be three numbers (Jx, Jy, Jz) [kg m^2]")
         object.__setattr__(self, "inertia", inertia)
+        try:
+            scale = tuple(float(c) for c in np.asarray(self.motor_scale,
+                                                       dtype=float).reshape(-1))
+        except (TypeError, ValueError):
+            raise ValueError("motor_scale: must be four numbers [-]") from None
+        if len(scale) != 4 or any(not (math.isfinite(c) and c > 0.0) for c in scale):
+            raise ValueError(f"motor_scale: must be four finite numbers > 0, got {scale}")
+        object.__setattr__(self, "motor_scale", scale)
         if any(not (math.isfinite(j) and j > 0.0) for j in inertia):
             raise ValueError(f"inertia: every moment must be finite and > 0, got {inertia}")
         for name in ("mass", "gravity", "arm_length", "kappa", "kT", "kQ", "l",
-                     "thrust_max_per_motor", "motor_tau", "k_xy", "k_z"):
+                     "thrust_max_per_motor", "motor_tau", "k_xy", "k_z",
+                     "thrust_min_per_motor", "battery_sag_per_s", "battery_sag_load"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
                                                                  np.integer)):
@@ -103,9 +132,15 @@ class PlantParams:
         for name in ("mass", "arm_length", "kappa", "kT", "kQ", "l", "thrust_max_per_motor"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)}")
-        for name in ("gravity", "motor_tau", "k_xy", "k_z"):
+        for name in ("gravity", "motor_tau", "k_xy", "k_z", "thrust_min_per_motor",
+                     "battery_sag_per_s", "battery_sag_load"):
             if getattr(self, name) < 0.0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.battery_sag_load >= 1.0:
+            raise ValueError(f"battery_sag_load: must be < 1, got {self.battery_sag_load}")
+        if self.thrust_min_per_motor >= self.thrust_max_per_motor:
+            raise ValueError("thrust_min_per_motor: must be below thrust_max_per_motor, got "
+                             f"{self.thrust_min_per_motor}")
         if self.geometry not in _GEOMETRIES:
             raise ValueError(f"geometry: must be one of {_GEOMETRIES}, got {self.geometry!r}")
 
@@ -130,6 +165,17 @@ class PlantParams:
                     thrust_max_per_motor=0.12, motor_tau=0.03, k_xy=5.7e-3, k_z=6.4e-3)
         base.update(overrides)
         return cls(**base)
+
+    @classmethod
+    def crazyflie_realistic(cls, **overrides) -> "PlantParams":
+        """``crazyflie()`` with the vehicle's non-idealities on: the motor dead zone below
+        THRUST_MIN (0.0128 N), battery sag (2 %/min discharge, 25 % of the maximum force
+        lost at full load, so about 15 % at hover: the cap sits ~40 % above hover instead
+        of 70 %). ``overrides`` replace any field."""
+        base = dict(thrust_min_per_motor=THRUST_MIN_N, battery_sag_per_s=0.02 / 60.0,
+                    battery_sag_load=0.25)
+        base.update(overrides)
+        return cls.crazyflie(**base)
 
     def replace(self, **changes) -> "PlantParams":
         """Copy with some fields changed (validated again)."""
@@ -262,6 +308,7 @@ class Plant:
         self._kxy_m = params.k_xy / params.mass
         self._kz_m = params.k_z / params.mass
         self._fmax = params.thrust_max_per_motor
+        self._sag = params.battery_sag_per_s > 0.0 or params.battery_sag_load > 0.0
         self._cx, self._cy, self._cz = _wrench_coeffs(params)
         tau_m = params.motor_tau
         if tau_m > 0.0:
@@ -335,7 +382,7 @@ class Plant:
         if n != 4:
             raise ValueError(f"motor_cmd: must have 4 entries, got {motor_cmd!r}")
         fmax = self._fmax
-        fc = []
+        us = []
         for u in motor_cmd:
             u = float(u)
             if not math.isfinite(u):  # NaN/Inf: motor off, never propagated
@@ -345,8 +392,8 @@ class Plant:
                 u = 0.0
             elif u > 1.0:
                 u = 1.0
-            fc.append(u * fmax)
-        self._Fc = tuple(fc)
+            us.append(u)
+        self._Fc = self._rotor_commands(us)
         # External inputs come from the test harness: non-finite there is a bug, so refuse it.
         self._fext = _ZERO3 if force_ext_world is None else _vec(force_ext_world, 3,
                                                                  "force_ext_world")
@@ -354,6 +401,26 @@ class Plant:
                                                                  "torque_ext_body")
         self._wind = _ZERO3 if wind_world is None else _vec(wind_world, 3, "wind_world")
         return self
+
+    def _rotor_commands(self, us):
+        """Commanded rotor forces [N] of clipped commands us (dead zone, battery cap,
+        per-motor scale; the same operations in sim/hgdo_sim.c plant_inputs)."""
+        pp = self.params
+        fmax = self._fmax
+        cap = fmax
+        if self._sag:
+            avail = 1.0 - pp.battery_sag_per_s * self.t \
+                - pp.battery_sag_load * ((us[0] + us[1] + us[2] + us[3]) * 0.25)
+            cap = (avail if avail > 0.0 else 0.0) * fmax
+        fc = []
+        for u, scale in zip(us, pp.motor_scale):
+            f = u * fmax
+            if f < pp.thrust_min_per_motor:
+                f = 0.0
+            if f > cap:
+                f = cap
+            fc.append(f * scale)
+        return tuple(fc)
 
     # ------------------------------------------------------------------ integration
     def _wrench(self, F):
@@ -622,3 +689,88 @@ class Plant:
         f2 = self.f2()
         ij = self._invJ
         return np.array([edd[i] - f2[i] - tau[i] * ij[i] for i in range(3)])
+
+
+# ---- the vehicle's sensing chain -------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SensorModel:
+    """How the vehicle's state estimate and gyro differ from the truth (both off by default).
+
+    Attributes:
+        estimate_tau_s: first-order lag of the position and velocity estimate behind the
+            truth [s], applied every 1 kHz tick before the estimate is sampled (at the
+            scenario's state rate): the onboard Kalman filter fuses 100 Hz external position
+            with the IMU and so trails the truth, where a sample of the truth would not. The
+            attitude (propagated with the gyro) is not lagged. 0 = none.
+        gyro_lpf_hz: cut-off of the firmware's two-pole Butterworth low-pass on the gyro at
+            1 kHz [Hz] (80 Hz on the Crazyflie), applied to the noisy gyro; 0 = none.
+    """
+
+    estimate_tau_s: float = 0.0
+    gyro_lpf_hz: float = 0.0
+
+    def __post_init__(self):
+        for name in ("estimate_tau_s", "gyro_lpf_hz"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < 0.0:
+                raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.gyro_lpf_hz >= 500.0:
+            raise ValueError(f"gyro_lpf_hz: must be below the 500 Hz Nyquist rate, got "
+                             f"{self.gyro_lpf_hz}")
+
+    @staticmethod
+    def crazyflie() -> "SensorModel":
+        """Lab sensing on a Crazyflie: the estimate 20 ms behind the truth (an assumption
+        of the size of the Kalman filter's lag with 100 Hz external position), the firmware's
+        80 Hz gyro filter."""
+        return SensorModel(estimate_tau_s=0.02, gyro_lpf_hz=80.0)
+
+    def estimate_gain(self, dt: float) -> float:
+        """Per-tick gain c of est += c (truth - est), exact for a first-order lag [-]."""
+        return 1.0 - math.exp(-dt / self.estimate_tau_s) if self.estimate_tau_s > 0.0 else 1.0
+
+    def gyro_biquad(self, dt: float):
+        """(b0, b1, b2, a1, a2) of the two-pole Butterworth low-pass at gyro_lpf_hz, sample
+        time dt, by the bilinear transform with pre-warping (unit gain at DC)."""
+        ohm = math.tan(math.pi * self.gyro_lpf_hz * dt)
+        c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
+        b0 = ohm * ohm / c
+        return (b0, 2.0 * b0, b0, 2.0 * (ohm * ohm - 1.0) / c,
+                (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c)
+
+
+class Sensing:
+    """The filters of a SensorModel, stepped once per 1 kHz tick (the same operations as
+    sim/hgdo_sim.c): ``estimate(p, v)`` returns the lagged position and velocity,
+    ``gyro(w)`` the low-passed rate (direct form II, delay elements starting at 0 as the
+    firmware's filter does)."""
+
+    def __init__(self, model: SensorModel, dt: float, p0, v0):
+        self.model = model
+        self._c = model.estimate_gain(dt)
+        self._p = np.array(p0, dtype=float)
+        self._v = np.array(v0, dtype=float)
+        self._coef = model.gyro_biquad(dt) if model.gyro_lpf_hz > 0.0 else None
+        self._d1 = np.zeros(3)
+        self._d2 = np.zeros(3)
+
+    def estimate(self, p, v):
+        if self.model.estimate_tau_s > 0.0:
+            c = self._c
+            self._p = self._p + c * (np.asarray(p, dtype=float) - self._p)
+            self._v = self._v + c * (np.asarray(v, dtype=float) - self._v)
+            return self._p.copy(), self._v.copy()
+        return np.asarray(p, dtype=float), np.asarray(v, dtype=float)
+
+    def gyro(self, w):
+        if self._coef is None:
+            return np.asarray(w, dtype=float)
+        b0, b1, b2, a1, a2 = self._coef
+        d0 = np.asarray(w, dtype=float) - self._d1 * a1 - self._d2 * a2
+        y = d0 * b0 + self._d1 * b1 + self._d2 * b2
+        self._d2 = self._d1
+        self._d1 = d0
+        return y

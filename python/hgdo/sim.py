@@ -25,7 +25,7 @@ import numpy as np
 
 from .core import Controller, Measurement, Setpoint
 from .params import ParamError, Params
-from .plant import Plant, PlantParams
+from .plant import Plant, PlantParams, Sensing
 
 TWO_PI = 2.0 * math.pi
 
@@ -196,7 +196,8 @@ def fly(params: Optional[Params],
         state_rate_hz: Optional[float] = None,
         noise: Optional[SensorNoise] = None,
         seed: int = 0,
-        driver=None) -> Flight:
+        driver=None,
+        sensing=None) -> Flight:
     """Fly the controller on the plant for ``duration_s`` at 1 kHz.
 
     The controller is the C core (``params``, or an existing ``controller``) unless a
@@ -209,6 +210,8 @@ def fly(params: Optional[Params],
     ``state_rate_hz`` samples position, velocity and attitude at that rate and holds them
     (the Crazyflie's Kalman filter updates them at 100 Hz; the gyro is fresh every tick).
     ``noise`` adds white Gaussian noise per signal from a generator seeded with ``seed``.
+    ``sensing`` (a :class:`hgdo.plant.SensorModel`) lags the position/velocity estimate and
+    low-passes the gyro as the vehicle does.
     """
     if not duration_s > 0:
         raise ValueError(f"duration_s: must be > 0, got {duration_s}")
@@ -241,11 +244,15 @@ def fly(params: Optional[Params],
     rng = np.random.default_rng(seed)
     hold_ticks = 1 if state_rate_hz is None else max(1, int(round(1.0 / (state_rate_hz * dt))))
     position = velocity = eta = None
+    sens = None if sensing is None else Sensing(sensing, dt, plant.p, plant.v)
     for k in range(n):
         t = k * dt
         tick = k + 1  # the firmware's stabilizerStep starts at 1
+        est = None if sens is None else sens.estimate(plant.p, plant.v)
         if k % hold_ticks == 0:
             position, velocity, eta = plant.p, plant.v, plant.eta
+            if est is not None:
+                position, velocity = est
             if noise is not None:
                 position = position + rng.normal(0.0, noise.position_m, 3)
                 velocity = velocity + rng.normal(0.0, noise.velocity_mps, 3)
@@ -253,6 +260,8 @@ def fly(params: Optional[Params],
         gyro = plant.omega
         if noise is not None:
             gyro = gyro + rng.normal(0.0, noise.gyro_radps, 3)
+        if sens is not None:
+            gyro = sens.gyro(gyro)
         sp = setpoint_fn(t)
         motor = driver.step(position, velocity, eta, gyro, plant.acceleration, sp, tick)
         out = driver.output

@@ -28,7 +28,7 @@ from . import fastsim
 from .dryden import Dryden
 from .fastsim import DT, Fan, FastFlight, GroundEffect, Track
 from .params import OBSERVERS
-from .plant import PlantParams
+from .plant import PlantParams, SensorModel
 from .sim import SensorNoise
 
 TWO_PI = 2.0 * math.pi
@@ -195,12 +195,97 @@ PAPER_LINEUP: Tuple[ControllerSpec, ...] = (
 )
 
 
+# ---- plant mismatch ----------------------------------------------------------------------
+
+MISMATCH_STREAM = 0x6D69736D    # "mism": the plant's random stream, apart from noise/turbulence
+
+
+def _check_range(name: str, lo: float, hi: float, lower: float = 0.0,
+                 upper: float = math.inf) -> None:
+    for v in (lo, hi):
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise ValueError(f"{name}: must be finite numbers, got {lo!r}, {hi!r}")
+    if not (lower <= lo <= hi <= upper):
+        raise ValueError(f"{name}: need {lower:g} <= low <= high <= {upper:g}, got {lo:g}, {hi:g}")
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """How a flight's plant differs from the scenario's nominal plant, sampled uniformly from
+    the flight's seed (so ``hgdo-sim --scenario NAME --seed N`` flies the same plant again).
+
+    Relative ranges are +- fractions of the nominal value: ``mass`` (one factor),
+    ``inertia`` (each axis on its own), ``kappa`` (yaw torque per newton), ``drag`` (k_xy and
+    k_z by one factor), ``motor_scale`` (each motor's thrust on its own). ``motor_tau_s`` is
+    the absolute range of the first-order motor lag [s]. ``start_offset_m`` puts the vehicle
+    up to that far from the trajectory's start on each axis [m]. The draws come in a fixed
+    order from their own stream, so changing one range leaves the others' draws alone."""
+
+    mass: float = 0.2
+    inertia: float = 0.3
+    motor_tau_s: Tuple[float, float] = (0.02, 0.15)
+    kappa: float = 0.3
+    drag: float = 0.3
+    motor_scale: float = 0.02
+    start_offset_m: float = 0.0
+
+    def __post_init__(self):
+        for name in ("mass", "inertia", "kappa", "drag", "motor_scale"):
+            v = getattr(self, name)
+            _check_range(name, 0.0, v, 0.0, 0.9)
+        lo, hi = self.motor_tau_s
+        _check_range("motor_tau_s", lo, hi, 0.0, 1.0)
+        object.__setattr__(self, "motor_tau_s", (float(lo), float(hi)))
+        _check_range("start_offset_m", 0.0, self.start_offset_m, 0.0, 1.0)
+
+    def draws(self, seed: int) -> np.ndarray:
+        """The flight's 15 uniform numbers in [-1, 1) (mass, Jx, Jy, Jz, lag, kappa, drag,
+        4 motor scales, 3 start offsets)."""
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), MISMATCH_STREAM]))
+        return rng.uniform(-1.0, 1.0, 15)
+
+    def sample(self, nominal: PlantParams, seed: int) -> Tuple[PlantParams, np.ndarray]:
+        """(the flight's plant, its start offset [m])."""
+        u = self.draws(seed)
+        lo, hi = self.motor_tau_s
+        pp = nominal.replace(
+            mass=nominal.mass * (1.0 + self.mass * u[0]),
+            inertia=tuple(j * (1.0 + self.inertia * u[1 + i])
+                          for i, j in enumerate(nominal.inertia)),
+            motor_tau=lo + (hi - lo) * 0.5 * (u[4] + 1.0),
+            kappa=nominal.kappa * (1.0 + self.kappa * u[5]),
+            k_xy=nominal.k_xy * (1.0 + self.drag * u[6]),
+            k_z=nominal.k_z * (1.0 + self.drag * u[6]),
+            motor_scale=tuple(c * (1.0 + self.motor_scale * u[7 + i])
+                              for i, c in enumerate(nominal.motor_scale)))
+        return pp, self.start_offset_m * u[12:15]
+
+
+def describe_plant(pp: PlantParams, nominal: PlantParams) -> dict:
+    """The sampled plant as the relative changes a reader compares (JSON-able)."""
+    return {"mass": pp.mass / nominal.mass - 1.0,
+            "inertia": [a / b - 1.0 for a, b in zip(pp.inertia, nominal.inertia)],
+            "motor_tau_s": pp.motor_tau, "kappa": pp.kappa / nominal.kappa - 1.0,
+            "drag": (pp.k_xy / nominal.k_xy - 1.0) if nominal.k_xy > 0 else 0.0,
+            "motor_scale": [c - 1.0 for c in pp.motor_scale]}
+
+
+def format_plant(d: dict) -> str:
+    """One line: lag, mass, inertia, kappa, drag, motor scales (relative in %)."""
+    pct = lambda v: f"{100.0 * v:+.0f}%"
+    return (f"lag {1e3 * d['motor_tau_s']:.0f} ms, mass {pct(d['mass'])}, inertia "
+            f"{'/'.join(pct(v) for v in d['inertia'])}, kappa {pct(d['kappa'])}, drag "
+            f"{pct(d['drag'])}, motors {'/'.join(pct(v) for v in d['motor_scale'])}")
+
+
 # ---- scenarios -------------------------------------------------------------------------------
 
 PLANTS = {
     "paper": PlantParams.paper,                                   # Table 1, no drag, no lag
     "paper_drag": lambda: PlantParams.paper(**FOERSTER_DRAG),     # + Foerster drag (wind acts)
     "crazyflie": PlantParams.crazyflie,                           # firmware constants, lag, drag
+    # + dead zone, battery sag (plant.py PlantParams.crazyflie_realistic)
+    "crazyflie_realistic": PlantParams.crazyflie_realistic,
 }
 
 
@@ -228,6 +313,8 @@ class Scenario:
     paper_table: Optional[int] = None      # the paper's hardware table it mirrors (2, 3, 4)
     group: str = ""                        # scenarios reported together (the noise sweep)
     note: str = ""
+    sensing: Optional[SensorModel] = None  # lagged estimate, gyro low-pass (None: ideal)
+    mismatch: Optional[Mismatch] = None    # plant sampled per seed (None: the nominal plant)
 
     def __post_init__(self):
         if self.start not in ("on", "rest"):
@@ -235,8 +322,22 @@ class Scenario:
         if isinstance(self.plant, str) and self.plant not in PLANTS:
             raise ValueError(f"plant: unknown {self.plant!r} (one of {sorted(PLANTS)})")
 
-    def plant_params(self) -> PlantParams:
+    def nominal_plant(self) -> PlantParams:
         return PLANTS[self.plant]() if isinstance(self.plant, str) else self.plant
+
+    def plant_params(self, seed: Optional[int] = None) -> PlantParams:
+        """The plant of a flight: the nominal one, or sampled from ``seed`` (default the
+        scenario's) when the scenario has a mismatch."""
+        if self.mismatch is None:
+            return self.nominal_plant()
+        return self.mismatch.sample(self.nominal_plant(),
+                                    self.seed if seed is None else int(seed))[0]
+
+    def start_offset(self, seed: Optional[int] = None) -> np.ndarray:
+        if self.mismatch is None:
+            return np.zeros(3)
+        return self.mismatch.sample(self.nominal_plant(),
+                                    self.seed if seed is None else int(seed))[1]
 
 
 def paper_noise(power_w: float) -> SensorNoise:
@@ -307,7 +408,29 @@ SCENARIO_LIST = [
              "sensor noise; sinusoidal disturbance", disturbances=_sin, plant="crazyflie",
              preset="crazyflie", seed=6, **LAB),
 ]
-SCENARIOS: Dict[str, Scenario] = {s.name: s for s in SCENARIO_LIST}
+
+# The robustness envelope (issue 13, hgdo-sim montecarlo): the lemniscate in Dryden turbulence
+# with lab sensing, the plant sampled per seed. `envelope` is the realistic vehicle (dead zone,
+# battery sag, Kalman-like estimate lag, 80 Hz gyro filter); `envelope_plain` leaves those out
+# (the setting of the issue's before table); `envelope_paper` is the paper preset on the
+# paper's vehicle (with drag, so the wind acts) over the same mismatch.
+LAB_REALISTIC = dict(LAB, sensing=SensorModel.crazyflie())
+_envelope = Scenario("envelope", "Robustness envelope: crazyflie preset, lemniscate in Dryden "
+                     "turbulence, realistic vehicle and lab sensing, plant sampled per seed",
+                     disturbances=(Turbulence(),), plant="crazyflie_realistic",
+                     preset="crazyflie", seed=100, mismatch=Mismatch(),
+                     controllers=(ControllerSpec("preset", "hgdo", label="HGDO (preset)"),),
+                     **LAB_REALISTIC)
+ENVELOPE_LIST = [
+    _envelope,
+    dataclasses.replace(_envelope, name="envelope_plain", plant="crazyflie", sensing=None,
+                        title="Robustness envelope without the vehicle's non-idealities "
+                        "(rigid body, truth sampled at 100 Hz)"),
+    dataclasses.replace(_envelope, name="envelope_paper", plant="paper_drag", preset="paper",
+                        sensing=None, title="Robustness envelope of the paper preset: its "
+                        "vehicle (with drag) with lab sensing, plant sampled per seed"),
+]
+SCENARIOS: Dict[str, Scenario] = {s.name: s for s in SCENARIO_LIST + ENVELOPE_LIST}
 
 
 def scenario(name: str) -> Scenario:
@@ -321,7 +444,7 @@ def scenario(name: str) -> Scenario:
 def inputs(scn: Scenario, n: int, seed: Optional[int] = None) -> dict:
     """The per-tick inputs and environment of a scenario as fastsim.fly keyword arguments."""
     seed = scn.seed if seed is None else int(seed)
-    pp = scn.plant_params()
+    pp = scn.plant_params(seed)
     force = np.zeros((n, 3))
     wind = np.zeros((n, 3))
     fan = fan_gust = None
@@ -339,10 +462,18 @@ def inputs(scn: Scenario, n: int, seed: Optional[int] = None) -> dict:
                     @ dist.turbulence.axes()
         else:
             raise ValueError(f"{scn.name}: unknown disturbance {dist!r}")
-    return dict(preset=scn.preset, force=force, wind=wind, fan=fan, fan_gust=fan_gust,
-                ground_effect=scn.ground_effect, cp_height_m=scn.cp_height_m,
-                start_on_setpoint=(scn.start == "on"), state_rate_hz=scn.state_rate_hz,
-                noise=scn.noise, seed=seed)
+    out = dict(preset=scn.preset, force=force, wind=wind, fan=fan, fan_gust=fan_gust,
+               ground_effect=scn.ground_effect, cp_height_m=scn.cp_height_m,
+               start_on_setpoint=(scn.start == "on"), state_rate_hz=scn.state_rate_hz,
+               noise=scn.noise, sensing=scn.sensing, seed=seed)
+    offset = scn.start_offset(seed)
+    if np.any(offset != 0.0):
+        track = scn.trajectory.track(1)
+        start = track.position[0] if scn.start == "on" else np.zeros(3)
+        out["start_position"] = start + offset
+        if scn.start == "on":
+            out["start_velocity"] = track.velocity[0]
+    return out
 
 
 def fly(scn: Scenario, ctrl: ControllerSpec, duration_s: Optional[float] = None,
@@ -351,7 +482,7 @@ def fly(scn: Scenario, ctrl: ControllerSpec, duration_s: Optional[float] = None,
     duration = scn.duration_s if duration_s is None else duration_s
     n = int(round(duration / DT))
     kwargs = dict(env) if env is not None else inputs(scn, n, seed)
-    return fastsim.fly(scn.plant_params(), duration, scn.trajectory.track(n),
+    return fastsim.fly(scn.plant_params(kwargs["seed"]), duration, scn.trajectory.track(n),
                        param_writes=ctrl.param_writes(), **kwargs)
 
 
@@ -390,4 +521,5 @@ def describe(scn: Scenario) -> dict:
 __all__ = ["Scenario", "Lemniscate", "HoverAt", "PaperSinusoid", "Turbulence", "FanRegion",
            "Fan", "GroundEffect", "Dryden", "ControllerSpec", "controller", "PAPER_LINEUP",
            "SCENARIOS", "SCENARIO_LIST", "scenario", "fly", "inputs", "rms", "describe",
-           "paper_noise", "PLANTS"]
+           "paper_noise", "PLANTS", "Mismatch", "ENVELOPE_LIST", "describe_plant",
+           "format_plant"]

@@ -428,6 +428,7 @@ def _parser() -> argparse.ArgumentParser:
               paper's Tables 2-4, CSV/JSON, figures (results/paper/)
   list        the scenarios and controllers
   bench       wall time of one 40 s flight at 1 kHz
+  montecarlo  N flights over plant mismatch and weather (hgdo-sim montecarlo --help)
 
 single runs:  hgdo-sim --scenario dryden --controller hgdo --eps 0.04 --seed 3 --plot
               (--controller may repeat; without it, the scenario's own lineup)""")
@@ -457,7 +458,7 @@ def _list(stream=None) -> None:
     stream = sys.stdout if stream is None else stream
     from . import scenarios
     print("scenarios (--scenario):", file=stream)
-    for s in scenarios.SCENARIO_LIST:
+    for s in scenarios.SCENARIO_LIST + scenarios.ENVELOPE_LIST:
         table = f" [paper Table {s.paper_table}]" if s.paper_table else ""
         print(f"  {s.name:<24s} {s.title}{table}", file=stream)
     print("\ncontrollers (--controller, with --eps for the observers):", file=stream)
@@ -492,6 +493,9 @@ def _single(args, ap, stream=None) -> None:
     seed = scn.seed if args.seed is None else args.seed
     n = int(round(duration * 1000))
     env = scenarios.inputs(scn, n, seed)
+    if scn.mismatch is not None:
+        print(f"  plant of seed {seed}: " + scenarios.format_plant(scenarios.describe_plant(
+            scn.plant_params(seed), scn.nominal_plant())), file=stream)
     flights, summaries = {}, {}
     for ctrl in scn.controllers:
         f = scenarios.fly(scn, ctrl, duration, seed, env=env)
@@ -530,6 +534,10 @@ def _bench(repeat: int, stream=None) -> None:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["montecarlo"]:        # its own options: hgdo-sim montecarlo --help
+        from . import montecarlo
+        return montecarlo.main(argv[1:])
     ap = _parser()
     args = ap.parse_args(argv)
     if args.plot and args.no_plot:

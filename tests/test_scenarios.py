@@ -22,12 +22,14 @@ def short_run(tmp_path_factory):
 
 
 def test_scenario_names_and_definitions():
-    assert len(sc.SCENARIOS) == len(sc.SCENARIO_LIST)
+    # unique names; the envelope scenarios (hgdo-sim montecarlo) are not in the reproduction
+    assert len(sc.SCENARIOS) == len(sc.SCENARIO_LIST) + len(sc.ENVELOPE_LIST)
+    assert all(s.mismatch is None for s in sc.SCENARIO_LIST)
     tables = {s.paper_table for s in sc.SCENARIO_LIST if s.paper_table}
     assert tables == {2, 3, 4}
     assert {s.start for s in sc.SCENARIO_LIST if isinstance(s.trajectory, sc.Lemniscate)} \
         == {"on", "rest"}
-    for s in sc.SCENARIO_LIST:
+    for s in sc.SCENARIO_LIST + sc.ENVELOPE_LIST:
         json.dumps(sc.describe(s))             # plain data, recorded next to the results
         assert isinstance(s.seed, int)
         for c in s.controllers:
@@ -73,7 +75,7 @@ def test_the_reproduction_writes_tables_csv_json_and_figures(short_run):
     assert "Table 2: lemniscate" in text and "0.1110" in text      # the paper beside ours
     assert "== the paper's claims in simulation" in text
     doc = json.loads((out / "results.json").read_text())
-    assert set(doc["scenarios"]) == set(sc.SCENARIOS)
+    assert set(doc["scenarios"]) == {s.name for s in sc.SCENARIO_LIST}
     flight = doc["scenarios"]["dryden"]["flights"]["hgdo_0.01"]
     assert flight["seed"] == 1 and flight["duration_s"] == 1.5
     assert doc["scenarios"]["dryden"]["definition"]["seed"] == 1

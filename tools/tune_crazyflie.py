@@ -33,11 +33,9 @@ import itertools
 import math
 import sys
 import time
-from multiprocessing import Pool
-
 import numpy as np
 
-from hgdo import Params, sim
+from hgdo import Params, montecarlo, scenarios, sim
 from hgdo.core import Setpoint
 from hgdo.plant import PlantParams
 
@@ -52,6 +50,13 @@ BASELINE = dict(
     lambda1=(1.5, 1.5, 1.5), k1=(0.5, 0.5, 0.5), gain_l1=(2.0, 2.0, 2.5), mu1=(0.5, 0.5, 0.5),
     lambda2=(6.0, 6.0, 4.0), k2=(10.0, 10.0, 5.0), gain_l2=(12.0, 12.0, 6.0),
     mu2=(1.0, 1.0, 1.0), eps1=0.05, eps2=0.05, motor_tau_s=0.03,
+    dhat1_limit_mps2=0.5 * G, dhat2_limit_radps2=200.0)
+
+# The preset tuned for 20-70 ms (docs/tuning.md), the "before" of the envelope (stage E).
+BASELINE_ENV = dict(
+    lambda1=(2.0, 2.0, 2.5), k1=(0.4, 0.4, 0.4), gain_l1=(1.2, 1.2, 2.2), mu1=(0.5, 0.5, 0.5),
+    lambda2=(4.0, 4.0, 4.0), k2=(3.0, 3.0, 2.0), gain_l2=(5.0, 5.0, 3.0),
+    mu2=(1.0, 1.0, 1.0), eps1=0.06, eps2=0.01, motor_tau_s=0.05,
     dhat1_limit_mps2=0.5 * G, dhat2_limit_radps2=200.0)
 
 
@@ -117,12 +122,12 @@ def _d(s, t):
     return np.exp(-s * t)
 
 
-def lin_attitude(s, lam, K, eps, tm, tau, wn=40.0, dt_in=2e-3):
+def lin_attitude(s, lam, K, eps, tm, tau, wn=40.0, dt_in=2e-3, gain=1.0):
     """Loop gain at the actuator and command -> angle response of one attitude axis."""
     Gm = 1.0 / (tm * s + 1.0) if tm > 0 else 1.0
     F = 1.0 / (eps * s + 1.0)
     Kd, Kp = lam + K, lam * K
-    P = _d(s, 1e-3) / ((tau * s + 1.0) * s ** 2)
+    P = gain * _d(s, 1e-3) / ((tau * s + 1.0) * s ** 2)     # gain: J_law / J_plant
     Cy = Kd * s + Kp * _d(s, 5e-3) + F * s ** 2          # PD on the estimate + HGDO
     M = 1.0 - F * Gm * _d(s, 1e-3)                        # HGDO's own model loop
     R = wn ** 2 / (s + wn) ** 2
@@ -131,24 +136,24 @@ def lin_attitude(s, lam, K, eps, tm, tau, wn=40.0, dt_in=2e-3):
     return P * Cy / M, T
 
 
-def lin_xy(s, T_att, lam, K, eps):
+def lin_xy(s, T_att, lam, K, eps, gain=1.0):
     """Loop gain, step response (setpoint only) and disturbance -> error of the x/y loop."""
     Kd, Kp = lam + K, lam * K
     F = 1.0 / (eps * s + 1.0)
     C = (Kd * s + Kp) * _d(s, 9e-3)
-    A = _d(s, 5e-3) * T_att
+    A = gain * _d(s, 5e-3) * T_att                          # gain: m_law / m_plant
     L = A * (C / s ** 2 + F * (_d(s, 14e-3) - _d(s, 11e-3)))
     step = A * Kp * _d(s, 9e-3) / s ** 2 / (1.0 + L)
     y = -A * (C / s ** 2 + F * _d(s, 14e-3)) / (1.0 + L)
     return L, step, (1.0 + y) / s ** 2
 
 
-def lin_z(s, lam, K, eps, tm, tau):
+def lin_z(s, lam, K, eps, tm, tau, gain=1.0):
     Kd, Kp = lam + K, lam * K
     Gm = 1.0 / (tm * s + 1.0) if tm > 0 else 1.0
     F = 1.0 / (eps * s + 1.0)
     C = (Kd * s + Kp) * _d(s, 9e-3)
-    P = _d(s, 6e-3) / (tau * s + 1.0)
+    P = gain * _d(s, 6e-3) / (tau * s + 1.0)
     M = 1.0 - F * _d(s, 10e-3) * Gm
     N = C / s ** 2 + F * _d(s, 14e-3)
     L = P * N / M
@@ -365,25 +370,26 @@ OFF_DESIGN = {
 }
 
 
-def _job_off(args):
-    key, d, case = args
-    return key, case, t_offdesign(to_params(d), case)
+def _job_off(_, items):
+    return [(key, case, t_offdesign(to_params(d), case)) for key, d, case in items]
 
 
 TESTS_B = (t_lemniscate, t_push, t_xstep, t_attstep)
 TESTS_C = (t_lemniscate, t_push, t_xstep, t_zstep, t_attstep, t_smallstep)
 
 
-def _job(args):
-    key, d, tau, test = args
-    return key, tau, test.__name__, test(to_params(d), tau)
+def _job(_, items):
+    return [(key, tau, test.__name__, test(to_params(d), tau)) for key, d, tau, test in items]
 
 
-def run(pool, cands: dict, lags, tests) -> dict:
+def run(ex, cands: dict, lags, tests) -> dict:
+    """Every (candidate, lag, test) on the executor (hgdo.montecarlo: local processes or
+    Dask), one per task."""
     jobs = [(k, d, tau, t) for k, d in cands.items() for tau in lags for t in tests]
     res = {}
-    for key, tau, _, r in pool.imap_unordered(_job, jobs, chunksize=1):
-        res.setdefault((key, tau), {}).update(r)
+    for part in ex.map(_job, None, montecarlo.batches_of(jobs, ex.workers, 1)):
+        for key, tau, _, r in part:
+            res.setdefault((key, tau), {}).update(r)
     return res
 
 
@@ -393,10 +399,10 @@ INNER_GRID = [(l, K, tm) for l in (2, 3, 4, 5, 6) for K in (4, 5, 6, 8, 10, 12)
               for tm in (0.03, 0.04, 0.05, 0.06, 0.07) if l <= K]
 
 
-def stage_b1(pool, eps2=0.01):
+def stage_b1(ex, eps2=0.01):
     """Attitude-mode step at 30 and 70 ms for every inner set: keep os <= 10 % / 25 %."""
     cands = {(l, K, tm): gains(l, K, eps2, tm, 2.0, 2.0, 0.06, 2.5, 2.5) for l, K, tm in INNER_GRID}
-    res = run(pool, cands, (0.03, 0.07), (t_attstep,))
+    res = run(ex, cands, (0.03, 0.07), (t_attstep,))
     print("B1. Attitude-mode 2.9 deg step, overshoot [%] at 30 ms / 70 ms motor lag "
           f"(eps2 = {eps2:g}; columns: observer motor model tm [s]); * = passes 10 % / 25 %")
     tms = sorted({c[2] for c in INNER_GRID})
@@ -537,18 +543,131 @@ def table_b(cands, res, lin):
               f" {sc:5.2f} | {fmt_gains(d)}")
     return None if best is None else best[1]
 
+# ---- E. the robustness envelope (issue 13) --------------------------------------------------
+#
+# The envelope: motor lag 20-150 ms, mass +-20 %, inertia +-30 %, kappa +-30 % (and drag
+# +-30 %, motor thrust +-2 %), Dryden turbulence, lab sensing, the realistic vehicle (dead
+# zone, battery sag, Kalman-like estimate lag, 80 Hz gyro filter): the `envelope` scenario of
+# hgdo-sim montecarlo. E1 is the linear model of stage A over that envelope (the law's J and
+# m over the plant's enter as loop-gain factors); E2 flies each candidate over the same
+# Monte Carlo flights (same seeds) on the executor.
+
+ENV_LAGS = (0.02, 0.05, 0.08, 0.11, 0.13, 0.15)
+ENV_GAIN_J = (1 / 1.3, 1.0, 1 / 0.7)      # J_law / J_plant over inertia +-30 %
+ENV_GAIN_M = (1 / 1.2, 1.0, 1 / 0.8)      # m_law / m_plant over mass +-20 %
+
+WRITE_NAMES = {"lambda1": ("lam1x", "lam1y", "lam1z"), "k1": ("k1x", "k1y", "k1z"),
+               "gain_l1": ("L1x", "L1y", "L1z"), "lambda2": ("lam2r", "lam2p", "lam2y"),
+               "k2": ("k2r", "k2p", "k2y"), "gain_l2": ("L2r", "L2p", "L2y"),
+               "eps1": "eps1", "eps2": "eps2", "motor_tau_s": "motorTau"}
+
+
+def to_writes(d: dict) -> dict:
+    """A gain dict as the adapter's parameter writes (hgdo.NAME), what a user would set."""
+    out = {}
+    for key, names in WRITE_NAMES.items():
+        if isinstance(names, tuple):
+            out.update({f"hgdo.{n}": float(v) for n, v in zip(names, d[key])})
+        else:
+            out[f"hgdo.{names}"] = float(d[key])
+    return out
+
+
+def envelope_linear(d: dict) -> dict:
+    """Worst peak sensitivity per loop over the envelope's lags and gain factors, and the
+    largest lag at which every loop keeps Ms <= MS_MAX (the linear boundary)."""
+    p = lin_of(d)
+    worst = {"att": 0.0, "x": 0.0, "z": 0.0}
+    boundary = None
+    for tau in ENV_LAGS:
+        at_lag = 0.0
+        for gj in ENV_GAIN_J:
+            La, Ta = lin_attitude(S, p["lam2"], p["K2"], p["eps2"], p["tm"], tau, gain=gj)
+            worst["att"] = max(worst["att"], ms(La))
+            at_lag = max(at_lag, ms(La))
+            for gm in ENV_GAIN_M:
+                mx = ms(lin_xy(S, Ta, p["lam1"], p["K1"], p["eps1"], gain=gm)[0])
+                mz = ms(lin_z(S, p["lam1z"], p["K1z"], p["eps1"], p["tm"], tau, gain=gm)[0])
+                worst["x"] = max(worst["x"], mx)
+                worst["z"] = max(worst["z"], mz)
+                at_lag = max(at_lag, mx, mz)
+        if at_lag <= MS_MAX and (boundary is None or boundary == ENV_LAGS[ENV_LAGS.index(tau) - 1]):
+            boundary = tau
+    worst["lag_ok"] = boundary
+    return worst
+
+
+def envelope_candidates() -> dict:
+    """The old preset, and a grid of softer attitude loops with slower motor models and
+    x/y loops (the linear screening points there: the x/y loop is the binding one)."""
+    cands = {"current": dict(BASELINE_ENV)}
+    for (lam2, K2), tm, (lam1, K1) in itertools.product(
+            ((2, 3), (2, 4), (3, 4), (3, 5)), (0.08, 0.11), ((1, 1.5), (1.5, 2), (2, 2))):
+        d = gains(lam2, K2, 0.01, tm, lam1, K1, 0.06, 2.5, 3.0)
+        cands[f"a{lam2}/{K2} tm{tm:g} xy{lam1}/{K1}"] = d
+    return cands
+
+
+def stage_e(ex, flights: int, duration: float) -> int:
+    scn = scenarios.scenario("envelope")
+    cands = envelope_candidates()
+    print(f"E. Robustness envelope: {flights} flights of {duration:g} s per candidate "
+          f"(hgdo-sim montecarlo --scenario envelope, the same seeds for every candidate), "
+          f"on {ex.name}")
+    print("   linear: worst Ms over lag 20-150 ms x inertia +-30 % x mass +-20 % per loop, and "
+          f"the largest lag with Ms <= {MS_MAX:g} in every loop")
+    print("   candidate                   | Ms att    x    z | lin ok to | div | 3D RMS med  p95  "
+          "max [mm] | dip p95 max [mm] | wall")
+    rows = []
+    t0 = time.perf_counter()
+    for name, d in cands.items():
+        lin = envelope_linear(d)
+        t1 = time.perf_counter()
+        res = montecarlo.run(scn, flights, duration_s=duration, ex=ex,
+                             param_writes=to_writes(d))
+        s = res.summary()
+        g = lambda key, q: 1e3 * s[key][q] if s[key] else float("nan")
+        rows.append((s["diverged"], g("rms_3d_m", "p95"), name, d))
+        ok = "%.0f ms" % (1e3 * lin["lag_ok"]) if lin["lag_ok"] else "none"
+        print(f"   {name:27s} | {lin['att']:6.2f} {lin['x']:6.2f} {lin['z']:5.2f} | {ok:>9s} |"
+              f" {s['diverged']:3d} | {g('rms_3d_m', 'median'):7.2f} {g('rms_3d_m', 'p95'):6.2f} "
+              f"{g('rms_3d_m', 'max'):6.1f} | {g('dip_m', 'p95'):6.2f} {g('dip_m', 'max'):6.1f} |"
+              f" {time.perf_counter() - t1:4.1f} s", flush=True)
+    rows.sort(key=lambda r: (r[0], r[1]))
+    best = rows[0]
+    print(f"\n   selected (no divergence first, then the lowest p95): {best[2]} "
+          f"({fmt_gains(best[3])}), {time.perf_counter() - t0:.0f} s in all")
+    print_linear("   Linear model of the selection at the design lags (nominal J, m):", best[3])
+    print("\n   Selected numbers (else branch of hgdo_params_preset):")
+    print(c_snippet(best[3]))
+    print(f"   compiled 'crazyflie' preset {'matches' if same_as_compiled(best[3]) else 'DIFFERS FROM'}"
+          f" the selection")
+    ex.close()
+    return 0
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--jobs", type=int, default=2, help="local worker processes (default 2)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run the flights on a Dask scheduler (or DASK_SCHEDULER_ADDRESS)")
+    ap.add_argument("--envelope", action="store_true",
+                    help="stage E only: the robustness envelope (linear analysis + Monte Carlo)")
+    ap.add_argument("--flights", type=int, default=200,
+                    help="stage E: Monte Carlo flights per candidate (default 200)")
+    ap.add_argument("--duration", type=float, default=40.0,
+                    help="stage E: flight length [s] (default 40)")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     elapsed = lambda: f"({time.perf_counter() - t_start:.0f} s)"
 
     picks = stage_a()
     print(f"   {elapsed()}\n")
-    with Pool(args.jobs) as pool:
-        kept = stage_b1(pool)
+    ex = montecarlo.executor(args.scheduler, args.jobs)
+    if args.envelope:
+        return stage_e(ex, args.flights, args.duration)
+    with ex:
+        kept = stage_b1(ex)
         print(f"   {elapsed()}\n")
         completed = stage_b2(kept)
         print()
@@ -569,7 +688,7 @@ def main(argv=None) -> int:
             if not any(d == c for c in cands.values()):
                 cands[k] = d
         lin = {k: linear_report(lin_of(d)) for k, d in cands.items()}
-        res = run(pool, cands, (0.03, 0.07), TESTS_B)
+        res = run(ex, cands, (0.03, 0.07), TESTS_B)
         chosen = table_b(cands, res, lin)
         if chosen is None:
             print("no candidate meets the rule")
@@ -578,9 +697,10 @@ def main(argv=None) -> int:
         print(f"   selected: {chosen}  ({fmt_gains(final)})  {elapsed()}\n")
         full = {"old": cands["old"], "final": final,
                 "motor-off": dict(final, motor_tau_s=0.0), "SMC-only": dict(final, observer="off")}
-        resc = run(pool, full, LAGS, TESTS_C)
-        off = {(k, c): r for k, c, r in pool.imap_unordered(
-            _job_off, [(k, full[k], c) for k in ("old", "final") for c in OFF_DESIGN])}
+        resc = run(ex, full, LAGS, TESTS_C)
+        off_jobs = [(k, full[k], c) for k in ("old", "final") for c in OFF_DESIGN]
+        off = {(k, c): r for part in ex.map(_job_off, None, [[j] for j in off_jobs])
+               for k, c, r in part}
     table_full("C. Full metrics (20 s lemniscate + paper's sinusoidal disturbance, RMS over "
                "t >= 5 s; constant 0.3 m/s^2 push, RMS over 10 s;\n   0.3 m steps from rest; "
                "attitude-mode 2.9 deg step; 5 cm step without noise; motor std = std of the "

@@ -142,6 +142,12 @@ class LocalExecutor:
     def close(self):
         pass
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
 
 class DaskExecutor:
     """Batches as tasks on a Dask distributed cluster (``address`` of its scheduler, or a
@@ -179,6 +185,12 @@ class DaskExecutor:
     def close(self):
         if self._own:
             self.client.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 def executor(scheduler: Optional[str] = None, jobs: Optional[int] = None):

@@ -219,14 +219,16 @@ class Mismatch:
     k_z by one factor), ``motor_scale`` (each motor's thrust on its own). ``motor_tau_s`` is
     the absolute range of the first-order motor lag [s]. ``start_offset_m`` puts the vehicle
     up to that far from the trajectory's start on each axis [m]. The draws come in a fixed
-    order from their own stream, so changing one range leaves the others' draws alone."""
+    order from their own stream, so changing one range leaves the others' draws alone. The
+    defaults are the envelope of issue 13 (lag 20-150 ms, mass +-20 %, inertia +-30 %,
+    kappa +-30 %); drag, motor spread and start offset are off unless asked for."""
 
     mass: float = 0.2
     inertia: float = 0.3
     motor_tau_s: Tuple[float, float] = (0.02, 0.15)
     kappa: float = 0.3
-    drag: float = 0.3
-    motor_scale: float = 0.02
+    drag: float = 0.0
+    motor_scale: float = 0.0
     start_offset_m: float = 0.0
 
     def __post_init__(self):

@@ -70,26 +70,26 @@ int32_t hgdo_params_preset(hgdo_params_t *p, int32_t preset)
         p->dhat2_limit_radps2 = 0.0f;
         p->motor_tau_s = 0.0f;
     } else {
-        /* Firmware constants, Foerster 2015 inertia; gains tuned for motor lag 20-70 ms, a
-           100 Hz state estimate and Crazyflie sensor noise by tools/tune_crazyflie.py
-           (docs/tuning.md). Linear-region PD equivalents, K = k/mu + L: roll/pitch (4, 8),
-           yaw (4, 5), x/y (2, 2), z (2.5, 3); peak sensitivity <= 2 in every loop at every lag.
-           eps2 = 10 ms relies on the observer's motor model (50 ms, mid-range). */
+        /* Firmware constants; roll/pitch inertia 1.2 x Foerster 2015 (centres J_law/J_plant
+           over +-30 %); gains tuned over the envelope of issue 13 (motor lag 20-150 ms, mass
+           +-20 %, inertia and kappa +-30 %, Dryden, lab sensing) by tools/tune_crazyflie.py
+           --envelope (docs/tuning.md). PD equivalents, K = k/mu + L: roll/pitch (3, 4), yaw
+           (4, 5), x/y (1.5, 2), z (4, 5); the observer's motor model 130 ms. */
         p->mass_kg = 0.029f;
-        hgdo_fill3(p->inertia_kgm2, 16.571710e-6f, 16.655602e-6f, 29.261652e-6f);
-        hgdo_fill3(p->lambda1, 2.0f, 2.0f, 2.5f);
+        hgdo_fill3(p->inertia_kgm2, 19.886052e-6f, 19.986722e-6f, 29.261652e-6f);
+        hgdo_fill3(p->lambda1, 1.5f, 1.5f, 4.0f);
         hgdo_fill3(p->k1, 0.4f, 0.4f, 0.4f);
-        hgdo_fill3(p->gain_l1, 1.2f, 1.2f, 2.2f);
+        hgdo_fill3(p->gain_l1, 1.2f, 1.2f, 4.2f);
         hgdo_fill3(p->mu1, 0.5f, 0.5f, 0.5f);
-        hgdo_fill3(p->lambda2, 4.0f, 4.0f, 4.0f);
-        hgdo_fill3(p->k2, 3.0f, 3.0f, 2.0f);
-        hgdo_fill3(p->gain_l2, 5.0f, 5.0f, 3.0f);
+        hgdo_fill3(p->lambda2, 3.0f, 3.0f, 4.0f);
+        hgdo_fill3(p->k2, 1.6f, 1.6f, 2.0f);
+        hgdo_fill3(p->gain_l2, 2.4f, 2.4f, 3.0f);
         hgdo_fill3(p->mu2, 1.0f, 1.0f, 1.0f);
-        p->eps1 = 0.06f;
+        p->eps1 = 0.04f;
         p->eps2 = 0.01f;
         p->dhat1_limit_mps2 = 0.5f * 9.81f;
         p->dhat2_limit_radps2 = 200.0f;
-        p->motor_tau_s = 0.05f;
+        p->motor_tau_s = 0.13f;
         p->motor_thrust_min_n = 0.0128f; /* THRUST_MIN of platform_defaults_cf2.h */
     }
     return HGDO_OK;

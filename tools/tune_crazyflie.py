@@ -24,7 +24,14 @@ C. Full metrics of the old and the selected preset at 20, 30, 50 and 70 ms, the 
    preset with the observer's motor model off and with the observer off (SMC only), a few
    plants outside the design range, the bandwidths, and the C code of the selected numbers.
 
+D/E. (--envelope) The robustness envelope of issue 13: the linear model over motor lag
+   20-150 ms and the law's inertia/mass off by +-30 %/+-20 %, and a Monte Carlo of each
+   candidate over the `envelope` scenario (hgdo-sim montecarlo, the same seeds for all).
+
 Run:  python tools/tune_crazyflie.py [--jobs 2]     (about 3 min on 2 cores)
+      python tools/tune_crazyflie.py --envelope [--flights 200] [--scheduler ADDRESS]
+Every stage's flights go through hgdo.montecarlo's executor: local processes (--jobs) or a
+Dask cluster (--scheduler, or DASK_SCHEDULER_ADDRESS).
 """
 from __future__ import annotations
 
@@ -553,7 +560,7 @@ def table_b(cands, res, lin):
 # Monte Carlo flights (same seeds) on the executor.
 
 ENV_LAGS = (0.02, 0.05, 0.08, 0.11, 0.13, 0.15)
-ENV_GAIN_J = (1 / 1.3, 1.0, 1 / 0.7)      # J_law / J_plant over inertia +-30 %
+ENV_INERTIA = (1 / 1.3, 1.0, 1 / 0.7)     # J_Foerster / J_plant over inertia +-30 %
 ENV_GAIN_M = (1 / 1.2, 1.0, 1 / 0.8)      # m_law / m_plant over mass +-20 %
 
 WRITE_NAMES = {"lambda1": ("lam1x", "lam1y", "lam1z"), "k1": ("k1x", "k1y", "k1z"),
@@ -577,20 +584,25 @@ def envelope_linear(d: dict) -> dict:
     """Worst peak sensitivity per loop over the envelope's lags and gain factors, and the
     largest lag at which every loop keeps Ms <= MS_MAX (the linear boundary)."""
     p = lin_of(d)
-    worst = {"att": 0.0, "x": 0.0, "z": 0.0}
+    # J_law / J_plant: the compiled preset's roll inertia over Foerster's, over the range
+    law = Params.preset("crazyflie").inertia_kgm2[0] / PLANT.inertia[0]
+    worst = {"att": 0.0, "x": 0.0, "z": 0.0, "per_lag": []}
     boundary = None
     for tau in ENV_LAGS:
         at_lag = 0.0
-        for gj in ENV_GAIN_J:
+        row = {"tau": tau, "att": 0.0, "x": 0.0, "z": 0.0}
+        for gj in (law * g for g in ENV_INERTIA):
             La, Ta = lin_attitude(S, p["lam2"], p["K2"], p["eps2"], p["tm"], tau, gain=gj)
-            worst["att"] = max(worst["att"], ms(La))
-            at_lag = max(at_lag, ms(La))
+            row["att"] = max(row["att"], ms(La))
             for gm in ENV_GAIN_M:
-                mx = ms(lin_xy(S, Ta, p["lam1"], p["K1"], p["eps1"], gain=gm)[0])
-                mz = ms(lin_z(S, p["lam1z"], p["K1z"], p["eps1"], p["tm"], tau, gain=gm)[0])
-                worst["x"] = max(worst["x"], mx)
-                worst["z"] = max(worst["z"], mz)
-                at_lag = max(at_lag, mx, mz)
+                row["x"] = max(row["x"], ms(lin_xy(S, Ta, p["lam1"], p["K1"], p["eps1"],
+                                                   gain=gm)[0]))
+                row["z"] = max(row["z"], ms(lin_z(S, p["lam1z"], p["K1z"], p["eps1"], p["tm"],
+                                                  tau, gain=gm)[0]))
+        for key in ("att", "x", "z"):
+            worst[key] = max(worst[key], row[key])
+        worst["per_lag"].append(row)
+        at_lag = max(row["att"], row["x"], row["z"])
         if at_lag <= MS_MAX and (boundary is None or boundary == ENV_LAGS[ENV_LAGS.index(tau) - 1]):
             boundary = tau
     worst["lag_ok"] = boundary
@@ -598,13 +610,15 @@ def envelope_linear(d: dict) -> dict:
 
 
 def envelope_candidates() -> dict:
-    """The old preset, and a grid of softer attitude loops with slower motor models and
-    x/y loops (the linear screening points there: the x/y loop is the binding one)."""
-    cands = {"current": dict(BASELINE_ENV)}
-    for (lam2, K2), tm, (lam1, K1) in itertools.product(
-            ((2, 3), (2, 4), (3, 4), (3, 5)), (0.08, 0.11), ((1, 1.5), (1.5, 2), (2, 2))):
-        d = gains(lam2, K2, 0.01, tm, lam1, K1, 0.06, 2.5, 3.0)
-        cands[f"a{lam2}/{K2} tm{tm:g} xy{lam1}/{K1}"] = d
+    """The 20-70 ms gains, and a grid around what the screening and a first sweep pointed
+    at: a softer attitude PD (3, 4) with a slow motor model (the attitude loop at 150 ms),
+    x/y (1.5, 2) or (2, 2) (the x/y loop is the binding one in the linear model), and z
+    (2.5, 3) or (4, 5) with eps1 = 40 ms (the start-up dip of a heavier vehicle)."""
+    cands = {"20-70 ms gains": dict(BASELINE_ENV)}
+    for tm, (lam1, K1), (lz, Kz) in itertools.product((0.11, 0.13), ((1.5, 2), (2, 2)),
+                                                       ((2.5, 3), (4, 5))):
+        d = gains(3, 4, 0.01, tm, lam1, K1, 0.04, lz, Kz)
+        cands[f"a3/4 tm{tm:g} xy{lam1:g}/{K1:g} z{lz:g}/{Kz:g}"] = d
     return cands
 
 
@@ -627,20 +641,27 @@ def stage_e(ex, flights: int, duration: float) -> int:
                              param_writes=to_writes(d))
         s = res.summary()
         g = lambda key, q: 1e3 * s[key][q] if s[key] else float("nan")
-        rows.append((s["diverged"], g("rms_3d_m", "p95"), name, d))
+        rows.append((s["diverged"], g("rms_3d_m", "max"), g("rms_3d_m", "p95"), name, d))
         ok = "%.0f ms" % (1e3 * lin["lag_ok"]) if lin["lag_ok"] else "none"
         print(f"   {name:27s} | {lin['att']:6.2f} {lin['x']:6.2f} {lin['z']:5.2f} | {ok:>9s} |"
               f" {s['diverged']:3d} | {g('rms_3d_m', 'median'):7.2f} {g('rms_3d_m', 'p95'):6.2f} "
               f"{g('rms_3d_m', 'max'):6.1f} | {g('dip_m', 'p95'):6.2f} {g('dip_m', 'max'):6.1f} |"
               f" {time.perf_counter() - t1:4.1f} s", flush=True)
-    rows.sort(key=lambda r: (r[0], r[1]))
-    best = rows[0]
-    print(f"\n   selected (no divergence first, then the lowest p95): {best[2]} "
-          f"({fmt_gains(best[3])}), {time.perf_counter() - t0:.0f} s in all")
-    print_linear("   Linear model of the selection at the design lags (nominal J, m):", best[3])
+    # no divergence first; then the smallest worst flight (the distance to the edge of the
+    # envelope: a set near it shows a few large-RMS flights before it loses one), then p95
+    rows.sort(key=lambda r: (r[0], r[1], r[2]))
+    name, chosen = rows[0][3], rows[0][4]
+    print(f"\n   selected (no divergence, then the lowest max, then p95): {name} "
+          f"({fmt_gains(chosen)}), {time.perf_counter() - t0:.0f} s in all")
+    print(f"   Linear model of the selection over the envelope (worst Ms over inertia +-30 %, "
+          f"mass +-20 %; the law's roll inertia "
+          f"{Params.preset('crazyflie').inertia_kgm2[0] / PLANT.inertia[0]:.2f} x Foerster):")
+    for row in envelope_linear(chosen)["per_lag"]:
+        print(f"   {1e3 * row['tau']:4.0f} ms  Ms att {row['att']:6.2f}  x/y {row['x']:6.2f}  "
+              f"z {row['z']:6.2f}")
     print("\n   Selected numbers (else branch of hgdo_params_preset):")
-    print(c_snippet(best[3]))
-    print(f"   compiled 'crazyflie' preset {'matches' if same_as_compiled(best[3]) else 'DIFFERS FROM'}"
+    print(c_snippet(chosen))
+    print(f"   compiled 'crazyflie' preset {'matches' if same_as_compiled(chosen) else 'DIFFERS FROM'}"
           f" the selection")
     ex.close()
     return 0
@@ -661,11 +682,11 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     elapsed = lambda: f"({time.perf_counter() - t_start:.0f} s)"
 
-    picks = stage_a()
-    print(f"   {elapsed()}\n")
     ex = montecarlo.executor(args.scheduler, args.jobs)
     if args.envelope:
         return stage_e(ex, args.flights, args.duration)
+    picks = stage_a()
+    print(f"   {elapsed()}\n")
     with ex:
         kept = stage_b1(ex)
         print(f"   {elapsed()}\n")

@@ -414,7 +414,8 @@ SCENARIO_LIST = [
 # The robustness envelope (issue 13, hgdo-sim montecarlo): the lemniscate in Dryden turbulence
 # with lab sensing, the plant sampled per seed. `envelope` is the realistic vehicle (dead zone,
 # battery sag, Kalman-like estimate lag, 80 Hz gyro filter); `envelope_plain` leaves those out
-# (the setting of the issue's before table); `envelope_paper` is the paper preset on the
+# (the setting of the issue's before table); `envelope_hover` starts airborne at hover
+# (the start-up dip); `envelope_paper` is the paper preset on the
 # paper's vehicle (with drag, so the wind acts) over the same mismatch.
 LAB_REALISTIC = dict(LAB, sensing=SensorModel.crazyflie())
 _envelope = Scenario("envelope", "Robustness envelope: crazyflie preset, lemniscate in Dryden "
@@ -428,6 +429,10 @@ ENVELOPE_LIST = [
     dataclasses.replace(_envelope, name="envelope_plain", plant="crazyflie", sensing=None,
                         title="Robustness envelope without the vehicle's non-idealities "
                         "(rigid body, truth sampled at 100 Hz)"),
+    dataclasses.replace(_envelope, name="envelope_hover", duration_s=5.0,
+                        trajectory=HoverAt(target_m=(0.0, 0.0, 0.5), start_m=(0.0, 0.0, 0.5)),
+                        title="Robustness envelope, started airborne at hover at 0.5 m (the "
+                        "start-up dip)"),
     dataclasses.replace(_envelope, name="envelope_paper", plant="paper_drag", preset="paper",
                         sensing=None, title="Robustness envelope of the paper preset: its "
                         "vehicle (with drag) with lab sensing, plant sampled per seed"),

@@ -141,3 +141,18 @@ def test_scheduler_without_dask_is_one_line(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         mc.main(["--scheduler", "tcp://127.0.0.1:1", "--no-plot"])
     assert "pip install 'hgdo[cluster]'" in capsys.readouterr().err
+
+
+def test_the_realistic_envelope_has_every_non_ideality_on():
+    """The envelope scenarios fly the realistic vehicle (dead zone at THRUST_MIN, battery sag)
+    and sensing (lagged estimate, 80 Hz gyro filter); the plain one is the rigid body."""
+    from hgdo.plant import THRUST_MIN_N
+    for name in ("envelope", "envelope_hover"):
+        scn = sc.scenario(name)
+        pp = scn.nominal_plant()
+        assert pp.thrust_min_per_motor == THRUST_MIN_N == 0.0128
+        assert pp.battery_sag_per_s > 0 and pp.battery_sag_load > 0
+        assert scn.sensing.estimate_tau_s > 0 and scn.sensing.gyro_lpf_hz == 80.0
+        assert scn.mismatch == sc.Mismatch()
+    plain = sc.scenario("envelope_plain")
+    assert plain.sensing is None and plain.nominal_plant().thrust_min_per_motor == 0.0

@@ -106,14 +106,14 @@ static void plant_inputs(plant_t *pl, const double u[4], const double f[3], cons
         cap = ((avail > 0.0) ? avail : 0.0) * pl->fmax;
     }
     for (int i = 0; i < 4; i++) {
-        double f = us[i] * pl->fmax;
-        if (f < cfg->thrust_min_per_motor) {
-            f = 0.0;
+        double force = us[i] * pl->fmax;
+        if (force < cfg->thrust_min_per_motor) {
+            force = 0.0;
         }
-        if (f > cap) {
-            f = cap;
+        if (force > cap) {
+            force = cap;
         }
-        pl->Fc[i] = f * cfg->motor_scale[i];
+        pl->Fc[i] = force * cfg->motor_scale[i];
     }
     double im = pl->inv_m;
     pl->c[0] = f[0] * im + pl->kxy_m * wind[0];

@@ -541,7 +541,7 @@ def main(argv: Optional[Sequence[str]] = None, stream=None) -> int:
     print(format_summary(res), file=stream)
     ranges = [a for a in _range_argv(argv)]
     print(file=stream)
-    print(format_worst(res, min(args.worst, len(res.flights)), ranges), file=stream)
+    print(format_worst(res, max(0, min(args.worst, len(res.flights))), ranges), file=stream)
     path = args.out / f"{scn.name}.json"
     write_json(res, path)
     print(f"\nJSON: {path}", file=stream)

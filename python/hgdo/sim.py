@@ -27,7 +27,7 @@ import numpy as np
 
 from .core import Controller, Measurement, Setpoint
 from .params import ParamError, Params
-from .plant import Plant, PlantParams
+from .plant import Plant, PlantParams, Sensing
 
 TWO_PI = 2.0 * math.pi
 
@@ -198,7 +198,8 @@ def fly(params: Optional[Params],
         state_rate_hz: Optional[float] = None,
         noise: Optional[SensorNoise] = None,
         seed: int = 0,
-        driver=None) -> Flight:
+        driver=None,
+        sensing=None) -> Flight:
     """Fly the controller on the plant for ``duration_s`` at 1 kHz.
 
     The controller is the C core (``params``, or an existing ``controller``) unless a
@@ -211,6 +212,8 @@ def fly(params: Optional[Params],
     ``state_rate_hz`` samples position, velocity and attitude at that rate and holds them
     (the Crazyflie's Kalman filter updates them at 100 Hz; the gyro is fresh every tick).
     ``noise`` adds white Gaussian noise per signal from a generator seeded with ``seed``.
+    ``sensing`` (a :class:`hgdo.plant.SensorModel`) lags the position/velocity estimate and
+    low-passes the gyro as the vehicle does.
     """
     if not duration_s > 0:
         raise ValueError(f"duration_s: must be > 0, got {duration_s}")
@@ -243,11 +246,15 @@ def fly(params: Optional[Params],
     rng = np.random.default_rng(seed)
     hold_ticks = 1 if state_rate_hz is None else max(1, int(round(1.0 / (state_rate_hz * dt))))
     position = velocity = eta = None
+    sens = None if sensing is None else Sensing(sensing, dt, plant.p, plant.v)
     for k in range(n):
         t = k * dt
         tick = k + 1  # the firmware's stabilizerStep starts at 1
+        est = None if sens is None else sens.estimate(plant.p, plant.v)
         if k % hold_ticks == 0:
             position, velocity, eta = plant.p, plant.v, plant.eta
+            if est is not None:
+                position, velocity = est
             if noise is not None:
                 position = position + rng.normal(0.0, noise.position_m, 3)
                 velocity = velocity + rng.normal(0.0, noise.velocity_mps, 3)
@@ -255,6 +262,8 @@ def fly(params: Optional[Params],
         gyro = plant.omega
         if noise is not None:
             gyro = gyro + rng.normal(0.0, noise.gyro_radps, 3)
+        if sens is not None:
+            gyro = sens.gyro(gyro)
         sp = setpoint_fn(t)
         motor = driver.step(position, velocity, eta, gyro, plant.acceleration, sp, tick)
         out = driver.output
@@ -433,6 +442,7 @@ def _parser() -> argparse.ArgumentParser:
               paper's Tables 2-4, CSV/JSON, figures (results/paper/)
   list        the scenarios and controllers
   bench       wall time of one 40 s flight at 1 kHz
+  montecarlo  N flights over plant mismatch and weather (hgdo-sim montecarlo --help)
 
 single runs:  hgdo-sim --scenario dryden --controller hgdo --eps 0.04 --seed 3 --plot
               (--controller may repeat; without it, the scenario's own lineup)""")
@@ -462,7 +472,7 @@ def _list(stream=None) -> None:
     stream = sys.stdout if stream is None else stream
     from . import scenarios
     print("scenarios (--scenario):", file=stream)
-    for s in scenarios.SCENARIO_LIST:
+    for s in scenarios.SCENARIO_LIST + scenarios.ENVELOPE_LIST:
         table = f" [paper Table {s.paper_table}]" if s.paper_table else ""
         print(f"  {s.name:<24s} {s.title}{table}", file=stream)
     print("\ncontrollers (--controller, with --eps for the observers):", file=stream)
@@ -497,6 +507,9 @@ def _single(args, ap, stream=None) -> None:
     seed = scn.seed if args.seed is None else args.seed
     n = int(round(duration * 1000))
     env = scenarios.inputs(scn, n, seed)
+    if scn.mismatch is not None:
+        print(f"  plant of seed {seed}: " + scenarios.format_plant(scenarios.describe_plant(
+            scn.plant_params(seed), scn.nominal_plant())), file=stream)
     flights, summaries = {}, {}
     for ctrl in scn.controllers:
         f = scenarios.fly(scn, ctrl, duration, seed, env=env)
@@ -596,6 +609,10 @@ COMMAND_HANDLERS = {"list": _command_list, "bench": _command_bench, "paper": _co
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["montecarlo"]:        # its own options: hgdo-sim montecarlo --help
+        from . import montecarlo
+        return montecarlo.main(argv[1:])
     ap = _parser()
     args = ap.parse_args(argv)
     if args.plot and args.no_plot:

@@ -132,15 +132,17 @@ def test_c_matches_reference_over_a_40_s_flight(case):
 # would measure the hover, not the clamps.
 CLAMP_START = (0.0, 0.0, 0.5)
 CLAMP_WAYPOINTS = [(5.0, -4.0, 0.5), (5.0, -4.0, 10.0), (-3.0, 2.0, -8.0), (3.0, 3.0, 6.0),
-                   (-4.0, -2.0, -6.0), (0.0, 0.0, 0.5)]
+                   (-4.0, -2.0, -6.0), (0.0, 0.0, 0.5), (0.0, 0.0, 0.5)]
+# the last waypoint is held for two periods: the crazyflie preset retuned for motor lag up to
+# 150 ms (issue 13) comes back from 8.8 m away in about 5 s (0.43 m after 5 s, 0.1 m after 6 s)
 CLAMP_PERIOD_S = 3.0
 # s1 = e' + lambda e reaches |s1| = 45 m/s here, where one float32 ulp is 3.8e-6: the table's
 # 5e-8 is stated for |s1| <= 0.5 m/s, so this case gets the same few-ulp budget at its own
 # magnitude (x400 -> 2e-5; seen 5.7e-6). Every other field keeps the table's tolerance (the
 # closest: eta_ref_ddot seen 3.8e-4 of 5e-4).
 CASE_SCALE["clamps"] = {"s1": 400.0}
-# fraction of outer (position-loop) ticks with each clamp engaged; seen: floor 0.184, cone
-# 0.266, thrust clamp 0.280. The bound asks for a good fraction, not the exact figure.
+# fraction of outer (position-loop) ticks with each clamp engaged; seen: floor 0.352, cone
+# 0.333, thrust clamp 0.363 (retuned preset). The bound asks for a good fraction, not the exact figure.
 MIN_CLAMP_FRACTION = 0.10
 
 
@@ -179,5 +181,5 @@ def test_position_clamps_engage_in_lockstep_with_large_position_errors():
     thrust = c_out["thrust_cmd_n"][clamp]
     assert np.all((thrust == np.float32(params.thrust_max_n))
                   | (thrust == np.float32(params.thrust_min_n)))
-    # and the vehicle got back from 6 m away: within 0.5 m of the last waypoint after 3 s
+    # and the vehicle got back from 8.8 m away: within 0.5 m of the last waypoint after 6 s
     assert np.linalg.norm(flight.position[-1] - CLAMP_WAYPOINTS[-1]) < 0.5

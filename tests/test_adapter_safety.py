@@ -139,9 +139,34 @@ def test_bad_state_quaternion_is_bad_input(fw, xyzw):
     assert_adapter_state_finite()
 
 
+@pytest.mark.parametrize("field,value", [("roll", float("nan")), ("pitch", float("inf")),
+                                         ("yaw", -float("inf")), ("roll", 180.02),
+                                         ("pitch", 90.02), ("yaw", -1e30)])
+def test_bad_estimator_angle_is_bad_input(fw, field, value):
+    # the adapter flies the estimator's state->attitude: a value no estimator writes (beyond
+    # atan2's +-180 deg, asin's +-90 deg, or non-finite) is held then cut like any bad input,
+    # and recovers when valid angles return
+    hover_state(fw)
+    fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0, 0.0, 0.5)))
+    for tick in range(1, 101):
+        fw.step(tick)
+    held = list(fw.control.normalizedForces)
+    setattr(fw.state.attitude, field, value)
+    for k in range(HOLD_TICKS + 5):
+        fw.step(101 + k)
+        assert fw.get_log("hgdo.status") == lib.HGDO_ERR_INPUT
+        assert list(fw.control.normalizedForces) == (held if k < HOLD_TICKS else [0.0] * 4)
+    assert_adapter_state_finite()
+    hover_state(fw)
+    for tick in range(200, 400):
+        fw.step(tick)
+        assert fw.get_log("hgdo.status") == lib.HGDO_OK
+    assert min(fw.control.normalizedForces) > 0.1
+
+
 def test_quaternion_within_the_norm_tolerance_is_accepted_and_normalised(fw):
     # |q| within 1 % of 1 is accepted (estimators renormalise every update; 1 % covers any
-    # float32 drift); the angles are those of q/|q| (float32 atan2/asin: 1e-6 rad)
+    # float32 drift); the angles are the estimator's (state->attitude: 1e-6 rad)
     eta = (0.1, -0.2, 0.3)
     hover_state(fw, eta=eta)
     q = fw.state.attitudeQuaternion

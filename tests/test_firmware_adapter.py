@@ -59,16 +59,18 @@ def test_known_attitude_proves_pitch_sign_and_quaternion_order(fw):
     roll, pitch_nose_up, yaw = 20.0, 10.0, 30.0  # degrees, as a pilot reads them
     eta = (math.radians(roll), -math.radians(pitch_nose_up), math.radians(yaw))
     hover_state(fw, eta=eta, gyro=(0.1, -0.2, 0.3))
-    # the adapter reads the quaternion: garbage in the legacy Euler fields changes nothing
-    fw.state.attitude.roll = fw.state.attitude.pitch = fw.state.attitude.yaw = 123.0
+    # the adapter reads the estimator's angles (degrees, legacy pitch sign); the quaternion
+    # of the same attitude (x, y, z, w order) is only checked
+    assert (fw.state.attitude.roll, fw.state.attitude.pitch, fw.state.attitude.yaw) == \
+        pytest.approx((roll, pitch_nose_up, yaw), abs=1e-5)
     qw, qx, qy, qz = fwm.quaternion_from_eta(eta)
     q = fw.state.attitudeQuaternion
     assert (q.x, q.y, q.z, q.w) == pytest.approx((qx, qy, qz, qw), abs=1e-7)
     fwm.fill_setpoint(fw.setpoint, Setpoint.hover())
     fw.step(2)
     m = fw.core_measurement()
-    # nose up is negative theta in the right-handed ZYX convention; float32 atan2/asin of
-    # float32 quaternion components: 1e-6 rad
+    # nose up is negative theta in the right-handed ZYX convention; float32 degrees times the
+    # float32 DEG_TO_RAD: a few ulp of 0.5 rad, 1e-6 rad
     np.testing.assert_allclose(m["eta_rad"], eta, atol=1e-6)
     np.testing.assert_allclose(m["gyro_radps"], (0.1, -0.2, 0.3), rtol=1e-6)
     # the legacy sign on the way in: a manual setpoint with +10 deg pitch (nose up)

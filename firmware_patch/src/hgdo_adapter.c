@@ -359,6 +359,18 @@ static bool quaternion_valid(const quaternion_t *q)
            finite_abs_below(n - 1.0f, QUATERNION_NORM_SQ_TOLERANCE);
 }
 
+/* Estimator angles in degrees, accepted within their ranges (atan2: +-180, asin: +-90) plus a
+   0.01 deg rounding margin; anything else (NaN, Inf, a corrupt value) is bad input. */
+#define ATTITUDE_ROLL_YAW_LIMIT_DEG 180.01f
+#define ATTITUDE_PITCH_LIMIT_DEG 90.01f
+
+static bool attitude_valid(const attitude_t *a)
+{
+    return finite_abs_below(a->roll, ATTITUDE_ROLL_YAW_LIMIT_DEG) &&
+           finite_abs_below(a->pitch, ATTITUDE_PITCH_LIMIT_DEG) &&
+           finite_abs_below(a->yaw, ATTITUDE_ROLL_YAW_LIMIT_DEG);
+}
+
 /* ZYX Euler angles from a valid body-to-world quaternion (stored x, y, z, w), normalised. */
 static void euler_from_quaternion(const quaternion_t *q, float eta[3])
 {
@@ -384,12 +396,19 @@ static bool measurement_from_firmware(const state_t *state, const sensorData_t *
     m->gyro_radps[0] = sensors->gyro.x * DEG_TO_RAD;
     m->gyro_radps[1] = sensors->gyro.y * DEG_TO_RAD;
     m->gyro_radps[2] = sensors->gyro.z * DEG_TO_RAD;
-    /* the quaternion, not state->attitude: no legacy pitch sign, full precision */
-    if (!quaternion_valid(&state->attitudeQuaternion)) {
+    /* The estimator's Euler angles, not our own from the quaternion (two atan2f and an asinf
+       saved per tick): every estimator of the firmware (kalman_core.c, sensfusion6.c with
+       estimator_complementary.c, estimator_ukf.c) writes state->attitude in the same update
+       from the quaternion it stores, ZYX with roll = atan2(2(wx + yz), w^2 - x^2 - y^2 + z^2),
+       pitch = asin(2(wy - xz)) and yaw = atan2(2(wz + xy), w^2 + x^2 - y^2 - z^2), in degrees
+       with the legacy pitch sign. The quaternion is still checked: a bad one is bad input. */
+    if (!quaternion_valid(&state->attitudeQuaternion) || !attitude_valid(&state->attitude)) {
         m->eta_rad[0] = m->eta_rad[1] = m->eta_rad[2] = 0.0f;
         return false;
     }
-    euler_from_quaternion(&state->attitudeQuaternion, m->eta_rad);
+    m->eta_rad[0] = state->attitude.roll * DEG_TO_RAD;
+    m->eta_rad[1] = -state->attitude.pitch * DEG_TO_RAD; /* legacy sign: + is nose up */
+    m->eta_rad[2] = state->attitude.yaw * DEG_TO_RAD;
     return true;
 }
 

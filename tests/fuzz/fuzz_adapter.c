@@ -107,6 +107,18 @@ static void quaternion_from_euler(const float eta[3], quaternion_t *q)
     q->z = cr * cp * sy - sr * sp * cy;
 }
 
+/* state->attitude as the firmware's estimators write it: from the quaternion they store, in
+   degrees with the legacy pitch sign (kalman_core.c's formulas, written out here). */
+static void attitude_from_quaternion(const quaternion_t *q, attitude_t *a)
+{
+    float w = q->w, x = q->x, y = q->y, z = q->z;
+    float sin_pitch = 2.0f * (w * y - x * z);
+    sin_pitch = sin_pitch > 1.0f ? 1.0f : (sin_pitch < -1.0f ? -1.0f : sin_pitch);
+    a->roll = atan2f(2.0f * (w * x + y * z), w * w - x * x - y * y + z * z) * RAD_TO_DEG;
+    a->pitch = -asinf(sin_pitch) * RAD_TO_DEG;
+    a->yaw = atan2f(2.0f * (w * z + x * y), w * w + x * x - y * y - z * z) * RAD_TO_DEG;
+}
+
 static void valid_state(void)
 {
     fuzz_flight_sample(&flight, step_counter, &flight_m, &flight_sp);
@@ -117,6 +129,7 @@ static void valid_state(void)
     state.velocity.y = flight_m.velocity_mps[1];
     state.velocity.z = flight_m.velocity_mps[2];
     quaternion_from_euler(flight_m.eta_rad, &state.attitudeQuaternion);
+    attitude_from_quaternion(&state.attitudeQuaternion, &state.attitude);
     sensors.gyro.x = flight_m.gyro_radps[0] * RAD_TO_DEG;
     sensors.gyro.y = flight_m.gyro_radps[1] * RAD_TO_DEG;
     sensors.gyro.z = flight_m.gyro_radps[2] * RAD_TO_DEG;
@@ -193,14 +206,16 @@ static float *const state_fields[] = {
     &state.position.x, &state.position.y, &state.position.z, &state.velocity.x,
     &state.velocity.y, &state.velocity.z, &state.attitudeQuaternion.x,
     &state.attitudeQuaternion.y, &state.attitudeQuaternion.z, &state.attitudeQuaternion.w,
+    &state.attitude.roll, &state.attitude.pitch, &state.attitude.yaw,
     &sensors.gyro.x, &sensors.gyro.y, &sensors.gyro.z};
 /* Limits in firmware units (state fields in the order above): |x| beyond is bad. The gyro's
    1e3 rad/s in deg/s with 1 % margin, so the conversion cannot round it back in range; a
-   quaternion component beyond 2 fails the norm check. */
+   quaternion component beyond 2 fails the norm check; the estimator's angles beyond their
+   range (+-180, +-90, +-180 deg, with the adapter's 0.01 deg margin). */
 static const float state_limits[] = {
     FUZZ_LIMIT_POSITION_M, FUZZ_LIMIT_POSITION_M, FUZZ_LIMIT_POSITION_M,
     FUZZ_LIMIT_VELOCITY_MPS, FUZZ_LIMIT_VELOCITY_MPS, FUZZ_LIMIT_VELOCITY_MPS,
-    2.0f, 2.0f, 2.0f, 2.0f,
+    2.0f, 2.0f, 2.0f, 2.0f, 180.01f, 90.01f, 180.01f,
     1.01f * FUZZ_LIMIT_RATE_RADPS * RAD_TO_DEG, 1.01f * FUZZ_LIMIT_RATE_RADPS * RAD_TO_DEG,
     1.01f * FUZZ_LIMIT_RATE_RADPS * RAD_TO_DEG};
 static const float setpoint_limits[] = {

@@ -34,7 +34,7 @@ pytestmark = [
     pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")]
 lib, ffi = fwm.lib, fwm.ffi
 
-REPLAY_COLUMNS = 48
+REPLAY_COLUMNS = 51
 NAN_BURST = range(1500, 1560)        # 60 ticks: past the 50-tick hold, cut, then recovery
 BAD_QUATERNION = range(1800, 1803)
 FULL_STATE = range(2000, 2600)
@@ -97,7 +97,7 @@ def replay_row(fw, tick):
             sp.velocity.z, sp.acceleration.x, sp.acceleration.y, sp.acceleration.z,
             sp.attitude.roll, sp.attitude.pitch, sp.attitude.yaw, sp.attitudeRate.roll,
             sp.attitudeRate.pitch, sp.attitudeRate.yaw, sq.x, sq.y, sq.z, sq.w, sp.thrust,
-            float(tick)]
+            float(tick), st.attitude.roll, st.attitude.pitch, st.attitude.yaw]
 
 
 def build(tmp, name, out_mode, firmware):

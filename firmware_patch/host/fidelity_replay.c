@@ -17,7 +17,7 @@
 #include "controller.h"
 #include "stabilizer_types.h"
 
-#define REPLAY_COLUMNS 48
+#define REPLAY_COLUMNS 51
 
 #ifdef HGDO_REPLAY_FIRMWARE
 #include "power_distribution.h"
@@ -114,6 +114,10 @@ static void fill(const float *v, state_t *state, sensorData_t *sensors, setpoint
     sp->attitudeQuaternion.z = v[44];
     sp->attitudeQuaternion.w = v[45];
     sp->thrust = v[46];
+    /* v[47] is the tick; the estimator's angles (what the adapter flies) after it */
+    state->attitude.roll = v[48];
+    state->attitude.pitch = v[49];
+    state->attitude.yaw = v[50];
 }
 
 int main(void)

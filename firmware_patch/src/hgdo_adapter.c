@@ -182,15 +182,25 @@ typedef struct {
 #ifndef HGDO_OUT_MODE_DEFAULT
 #define HGDO_OUT_MODE_DEFAULT HGDO_OUT_FORCE /* a build may default to HGDO_OUT_FORCE_TORQUE */
 #endif
-static adapter_tunables_t tunables = {
-    HGDO_PRESET_CRAZYFLIE, HGDO_OBSERVER_HGDO, HGDO_OUT_MODE_DEFAULT, 0u, 0.06f, 0.01f,
-    {2.0f, 2.0f, 2.5f}, {0.4f, 0.4f, 0.4f}, {1.2f, 1.2f, 2.2f}, 0.5f,
-    {4.0f, 4.0f, 4.0f}, {3.0f, 3.0f, 2.0f}, {5.0f, 5.0f, 3.0f}, 1.0f,
-    40.0f, CF_MASS, 0.05f, 30.0f, 0.5f * 9.81f, 200.0f};
-static adapter_t adapter;
-static published_params_t published;
-static param_side_t param_side;
-static adapter_logs_t logs;
+#define ADAPTER_TUNABLE_DEFAULTS                                                               \
+    {HGDO_PRESET_CRAZYFLIE, HGDO_OBSERVER_HGDO, HGDO_OUT_MODE_DEFAULT, 0u, 0.06f, 0.01f,         \
+     {2.0f, 2.0f, 2.5f}, {0.4f, 0.4f, 0.4f}, {1.2f, 1.2f, 2.2f}, 0.5f,                           \
+     {4.0f, 4.0f, 4.0f}, {3.0f, 3.0f, 2.0f}, {5.0f, 5.0f, 3.0f}, 1.0f,                           \
+     40.0f, CF_MASS, 0.05f, 30.0f, 0.5f * 9.81f, 200.0f}
+
+/* All of one adapter's state (the self-struct pattern of the firmware's controller_lee.c):
+   every function below works on the instance it is handed. The firmware's entry points, param
+   and log tables are a thin wrapper over one static instance (firmware_adapter, at the end);
+   the host build makes as many independent instances as it likes. */
+struct hgdo_adapter {
+    adapter_tunables_t tunables;    /* the param variables (param task input) */
+    param_side_t param_side;        /* param task */
+    published_params_t published;   /* param task -> stabilizer task */
+    adapter_t stab;                 /* stabilizer task */
+    adapter_logs_t logs;
+};
+
+static const adapter_tunables_t tunable_defaults = ADAPTER_TUNABLE_DEFAULTS;
 
 static void copy3(float dst[3], const float src[3])
 {
@@ -262,79 +272,81 @@ static void resync_on_rate_change(hgdo_controller_t *c, const hgdo_params_t *old
     }
 }
 
-static void publish(const hgdo_params_t *p, uint8_t out_mode)
+static void publish(hgdo_adapter_t *self, const hgdo_params_t *p, uint8_t out_mode)
 {
-    published.seq++; /* odd: being written */
+    self->published.seq++; /* odd: being written */
     atomic_signal_fence(memory_order_seq_cst);
-    published.params = *p;
-    published.out_mode = out_mode;
+    self->published.params = *p;
+    self->published.out_mode = out_mode;
     atomic_signal_fence(memory_order_seq_cst);
-    published.seq++; /* even: complete */
+    self->published.seq++; /* even: complete */
 }
 
 /* Param task, after a write finished: build the full set from the tunables, validate it and
    publish it, or put every tunable back to the last accepted set (cflib then reads what
    flies) and count the rejection (hgdo.nRejPar). The stabilizer task never reads the
    tunables, so it can never see a value the param task is half way through copying. */
-static void accept_or_restore(const hgdo_params_t *next, uint8_t preset_loaded)
+static void accept_or_restore(hgdo_adapter_t *self, const hgdo_params_t *next,
+                              uint8_t preset_loaded)
 {
-    const adapter_tunables_t *t = &tunables;
+    const adapter_tunables_t *t = &self->tunables;
     bool ok = t->out_mode <= HGDO_OUT_FORCE_TORQUE && t->pos_500hz <= 1u &&
               hgdo_params_check(next, 0, 0u) == HGDO_OK;
     if (!ok) {
-        tunables = param_side.tunables;
-        param_side.rejected++;
+        self->tunables = self->param_side.tunables;
+        self->param_side.rejected++;
         return;
     }
-    param_side.params = *next;
-    tunables_from_params(&param_side.tunables, next, preset_loaded, t->out_mode);
-    tunables = param_side.tunables; /* reads back as applied (float32 of the degrees etc.) */
-    publish(next, t->out_mode);
+    self->param_side.params = *next;
+    tunables_from_params(&self->param_side.tunables, next, preset_loaded, t->out_mode);
+    /* reads back as applied (float32 of the degrees etc.) */
+    self->tunables = self->param_side.tunables;
+    publish(self, next, t->out_mode);
 }
 
-static void on_param_write(void)
+static void on_param_write(hgdo_adapter_t *self)
 {
-    hgdo_params_t next = param_side.params;
-    params_from_tunables(&next, &tunables);
-    accept_or_restore(&next, param_side.tunables.preset);
+    hgdo_params_t next = self->param_side.params;
+    params_from_tunables(&next, &self->tunables);
+    accept_or_restore(self, &next, self->param_side.tunables.preset);
 }
 
-static void on_preset_write(void)
+static void on_preset_write(hgdo_adapter_t *self)
 {
     hgdo_params_t next;
-    if (preset_on_airframe(&next, tunables.preset) != HGDO_OK) {
-        tunables = param_side.tunables;
-        param_side.rejected++;
+    if (preset_on_airframe(&next, self->tunables.preset) != HGDO_OK) {
+        self->tunables = self->param_side.tunables;
+        self->param_side.rejected++;
         return;
     }
-    uint8_t preset = tunables.preset;
-    uint8_t out_mode = tunables.out_mode;
-    tunables_from_params(&tunables, &next, preset, out_mode);
-    accept_or_restore(&next, preset);
+    uint8_t preset = self->tunables.preset;
+    uint8_t out_mode = self->tunables.out_mode;
+    tunables_from_params(&self->tunables, &next, preset, out_mode);
+    accept_or_restore(self, &next, preset);
 }
 
 /* Stabilizer task, start of a step: apply a newly published set if it was read whole. */
-static void apply_published_params(void)
+static void apply_published_params(hgdo_adapter_t *self)
 {
-    uint32_t seq = published.seq;
-    if (seq == adapter.applied_seq || (seq & 1u) != 0u) {
+    uint32_t seq = self->published.seq;
+    if (seq == self->stab.applied_seq || (seq & 1u) != 0u) {
         return;
     }
     atomic_signal_fence(memory_order_seq_cst);
-    hgdo_params_t next = published.params;
-    uint8_t out_mode = published.out_mode;
+    hgdo_params_t next = self->published.params;
+    uint8_t out_mode = self->published.out_mode;
     atomic_signal_fence(memory_order_seq_cst);
-    if (published.seq != seq) {
+    if (self->published.seq != seq) {
         return; /* written meanwhile: the next step reads it again */
     }
-    adapter.applied_seq = seq;
-    hgdo_params_t old = adapter.params;
-    if (hgdo_set_params(&adapter.ctrl, &next) == HGDO_OK) {
-        resync_on_rate_change(&adapter.ctrl, &old, &next);
-        adapter.params = next;
-        adapter.out_mode = out_mode;
+    self->stab.applied_seq = seq;
+    hgdo_params_t old = self->stab.params;
+    if (hgdo_set_params(&self->stab.ctrl, &next) == HGDO_OK) {
+        resync_on_rate_change(&self->stab.ctrl, &old, &next);
+        self->stab.params = next;
+        self->stab.out_mode = out_mode;
     } else {
-        adapter.apply_rejected++;
+        self->stab.apply_rejected++;
     }
 }
 
@@ -414,10 +426,10 @@ static bool measurement_from_firmware(const state_t *state, const sensorData_t *
 
 /* Candidate yaw target from the setpoint: absolute, integrated rate, the full-state
    quaternion's yaw, or held. Adapter state changes only after the core accepted the tick. */
-static bool yaw_target(const setpoint_t *s, const hgdo_measurement_t *m, float dt_s,
-                       float *yaw)
+static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
+                       const hgdo_measurement_t *m, float dt_s, float *yaw)
 {
-    float target = adapter.yaw_target_valid ? adapter.yaw_target_rad : m->eta_rad[2];
+    float target = self->stab.yaw_target_valid ? self->stab.yaw_target_rad : m->eta_rad[2];
     if (s->mode.quat == modeAbs) {
         float eta[3];
         euler_from_quaternion(&s->attitudeQuaternion, eta); /* validated by the caller */
@@ -499,7 +511,8 @@ static void position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m,
     }
 }
 
-static void attitude_setpoint(const setpoint_t *s, bool level, float yaw, hgdo_setpoint_t *sp)
+static void attitude_setpoint(const hgdo_adapter_t *self, const setpoint_t *s, bool level,
+                              float yaw, hgdo_setpoint_t *sp)
 {
     sp->mode = HGDO_MODE_ATTITUDE;
     if (level) {
@@ -513,7 +526,8 @@ static void attitude_setpoint(const setpoint_t *s, bool level, float yaw, hgdo_s
     }
     sp->eta_rad[2] = yaw;
     /* legacy 0..65535 thrust scale: full scale is all four motors at THRUST_MAX */
-    sp->thrust_n = s->thrust / LEGACY_THRUST_FULL_SCALE * 4.0f * adapter.params.motor_thrust_max_n;
+    sp->thrust_n =
+        s->thrust / LEGACY_THRUST_FULL_SCALE * 4.0f * self->stab.params.motor_thrust_max_n;
 }
 
 /* A mode value the core rejects: the adapter's own checks hand bad input to the core's
@@ -521,11 +535,12 @@ static void attitude_setpoint(const setpoint_t *s, bool level, float yaw, hgdo_s
 #define CORE_MODE_BAD_INPUT (-1)
 
 /* Convert the setpoint; returns the kind, and *yaw the candidate yaw target. */
-static int32_t setpoint_from_firmware(const setpoint_t *s, const hgdo_measurement_t *m,
-                                      bool input_ok, hgdo_setpoint_t *sp, float *yaw)
+static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint_t *s,
+                                      const hgdo_measurement_t *m, bool input_ok,
+                                      hgdo_setpoint_t *sp, float *yaw)
 {
     memset(sp, 0, sizeof *sp);
-    float dt_tick = 1.0f / (float)adapter.params.tick_rate_hz;
+    float dt_tick = 1.0f / (float)self->stab.params.tick_rate_hz;
     int32_t kind = classify(s);
     *yaw = 0.0f;
     if (kind == HGDO_SP_OFF) {
@@ -533,7 +548,7 @@ static int32_t setpoint_from_firmware(const setpoint_t *s, const hgdo_measuremen
         return kind;
     }
     if (!input_ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-        !yaw_target(s, m, dt_tick, yaw)) {
+        !yaw_target(self, s, m, dt_tick, yaw)) {
         sp->mode = CORE_MODE_BAD_INPUT;
         *yaw = 0.0f;
         return kind;
@@ -542,7 +557,7 @@ static int32_t setpoint_from_firmware(const setpoint_t *s, const hgdo_measuremen
         position_setpoint(s, m, sp);
         sp->yaw_rad = *yaw;
     } else if (kind == HGDO_SP_ATTITUDE) {
-        attitude_setpoint(s, false, *yaw, sp);
+        attitude_setpoint(self, s, false, *yaw, sp);
     } else {
         /* Unsupported combination (e.g. rate mode on roll/pitch, or height hold with manual
            roll/pitch): fly it safely and count it. With a height reference, hold height and
@@ -557,7 +572,7 @@ static int32_t setpoint_from_firmware(const setpoint_t *s, const hgdo_measuremen
             position_setpoint(&hold, m, sp);
             sp->yaw_rad = *yaw;
         } else {
-            attitude_setpoint(s, true, *yaw, sp);
+            attitude_setpoint(self, s, true, *yaw, sp);
         }
     }
     return kind;
@@ -570,10 +585,10 @@ static bool wrench_finite(const hgdo_output_t *o)
            finite_abs_below(o->torque_nm[1], 1.0e3f) && finite_abs_below(o->torque_nm[2], 1.0e3f);
 }
 
-static void write_control(control_t *control)
+static void write_control(const hgdo_adapter_t *self, control_t *control)
 {
-    const hgdo_output_t *o = &adapter.out;
-    if (adapter.out_mode == HGDO_OUT_FORCE_TORQUE) {
+    const hgdo_output_t *o = &self->stab.out;
+    if (self->stab.out_mode == HGDO_OUT_FORCE_TORQUE) {
         /* the wrench our mixer applied: the firmware's identical X allocation then gives the
            same motor forces. It follows the core's schedule: held while the core holds, zero
            once it cuts (and never a non-finite value). */
@@ -591,46 +606,47 @@ static void write_control(control_t *control)
     }
 }
 
-static void update_rejected_log(void)
+static void update_rejected_log(hgdo_adapter_t *self)
 {
-    logs.rejected_params = param_side.rejected - adapter.rejected_at_init + adapter.apply_rejected;
+    self->logs.rejected_params =
+        self->param_side.rejected - self->stab.rejected_at_init + self->stab.apply_rejected;
 }
 
-static void update_logs(const control_t *control, uint32_t cycles)
+static void update_logs(hgdo_adapter_t *self, const control_t *control, uint32_t cycles)
 {
-    const hgdo_output_t *o = &adapter.out;
-    copy3(logs.dhat1, o->dhat1_mps2);
-    copy3(logs.dhat2, o->dhat2_radps2);
-    copy3(logs.s1, o->s1);
-    copy3(logs.s2, o->s2);
+    const hgdo_output_t *o = &self->stab.out;
+    copy3(self->logs.dhat1, o->dhat1_mps2);
+    copy3(self->logs.dhat2, o->dhat2_radps2);
+    copy3(self->logs.s1, o->s1);
+    copy3(self->logs.s2, o->s2);
     if (control->controlMode == controlModeForceTorque) {
-        logs.thrust = control->thrustSi; /* what was sent */
-        copy3(logs.torque, control->torque);
+        self->logs.thrust = control->thrustSi; /* what was sent */
+        copy3(self->logs.torque, control->torque);
     } else {
-        logs.thrust = o->thrust_n;
-        copy3(logs.torque, o->torque_nm);
+        self->logs.thrust = o->thrust_n;
+        copy3(self->logs.torque, o->torque_nm);
     }
-    logs.status = (int8_t)o->status;
-    logs.flags = (uint16_t)o->event_flags;
-    logs.setpoint_kind = (uint8_t)adapter.setpoint_kind;
+    self->logs.status = (int8_t)o->status;
+    self->logs.flags = (uint16_t)o->event_flags;
+    self->logs.setpoint_kind = (uint8_t)self->stab.setpoint_kind;
     if (o->status != HGDO_OK) {
-        logs.bad_input_ticks++;
+        self->logs.bad_input_ticks++;
     }
-    adapter.rejected_at_last_step = param_side.rejected;
-    update_rejected_log();
-    logs.cycles_last = cycles;
-    if (cycles > logs.cycles_max) {
-        logs.cycles_max = cycles;
+    self->stab.rejected_at_last_step = self->param_side.rejected;
+    update_rejected_log(self);
+    self->logs.cycles_last = cycles;
+    if (cycles > self->logs.cycles_max) {
+        self->logs.cycles_max = cycles;
     }
     /* mean over each complete window of 1000 calls, from an exact integer sum (saturating:
        1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below 2^32) */
-    uint32_t room = 0xFFFFFFFFu - adapter.cycle_window_sum;
-    adapter.cycle_window_sum += (cycles < room) ? cycles : room;
-    adapter.cycle_window_calls++;
-    if (adapter.cycle_window_calls == CYCLE_WINDOW_CALLS) {
-        logs.cycles_mean = (float)adapter.cycle_window_sum / (float)CYCLE_WINDOW_CALLS;
-        adapter.cycle_window_sum = 0u;
-        adapter.cycle_window_calls = 0u;
+    uint32_t room = 0xFFFFFFFFu - self->stab.cycle_window_sum;
+    self->stab.cycle_window_sum += (cycles < room) ? cycles : room;
+    self->stab.cycle_window_calls++;
+    if (self->stab.cycle_window_calls == CYCLE_WINDOW_CALLS) {
+        self->logs.cycles_mean = (float)self->stab.cycle_window_sum / (float)CYCLE_WINDOW_CALLS;
+        self->stab.cycle_window_sum = 0u;
+        self->stab.cycle_window_calls = 0u;
     }
 }
 
@@ -638,9 +654,9 @@ static void update_logs(const control_t *control, uint32_t cycles)
    with any stored values over them (paramInit runs before the first init). A stored preset
    other than crazyflie supplies every tunable that still holds its crazyflie value; the set
    is then validated as a whole, and the preset alone is used if it fails. */
-static void load_initial_params(void)
+static void load_initial_params(hgdo_adapter_t *self)
 {
-    adapter_tunables_t *t = &tunables;
+    adapter_tunables_t *t = &self->tunables;
     int32_t preset = t->preset;
     uint8_t out_mode = (t->out_mode <= HGDO_OUT_FORCE_TORQUE) ? t->out_mode : HGDO_OUT_FORCE;
     hgdo_params_t base;
@@ -674,101 +690,101 @@ static void load_initial_params(void)
         next = base;
         rejected++;
     }
-    tunables_from_params(&param_side.tunables, &next, (uint8_t)preset, out_mode);
-    param_side.params = next;
-    param_side.rejected += rejected;
-    *t = param_side.tunables; /* reads back as applied */
-    adapter.params = next;
-    adapter.out_mode = out_mode;
-    publish(&next, out_mode);
-    adapter.applied_seq = published.seq;
+    tunables_from_params(&self->param_side.tunables, &next, (uint8_t)preset, out_mode);
+    self->param_side.params = next;
+    self->param_side.rejected += rejected;
+    *t = self->param_side.tunables; /* reads back as applied */
+    self->stab.params = next;
+    self->stab.out_mode = out_mode;
+    publish(self, &next, out_mode);
+    self->stab.applied_seq = self->published.seq;
 }
 
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
 
-void controllerOutOfTreeInit(void)
+void hgdo_adapter_init(hgdo_adapter_t *self)
 {
     /* runs on every controller switch: all state and counters restart, tuned values stay */
-    memset(&logs, 0, sizeof logs);
-    if (!adapter.params_loaded) {
-        load_initial_params();
-        adapter.params_loaded = true;
+    memset(&self->logs, 0, sizeof self->logs);
+    if (!self->stab.params_loaded) {
+        load_initial_params(self);
+        self->stab.params_loaded = true;
     } else {
-        apply_published_params(); /* writes made while another controller was active */
+        apply_published_params(self); /* writes made while another controller was active */
     }
-    hgdo_init(&adapter.ctrl, &adapter.params);
-    memset(&adapter.out, 0, sizeof adapter.out);
-    memset(&adapter.meas, 0, sizeof adapter.meas);
-    memset(&adapter.sp, 0, sizeof adapter.sp);
-    adapter.yaw_target_valid = false;
-    adapter.yaw_target_rad = 0.0f;
-    adapter.setpoint_kind = HGDO_SP_OFF;
-    adapter.rejected_at_init = adapter.rejected_at_last_step;
-    adapter.rejected_at_last_step = param_side.rejected;
-    adapter.apply_rejected = 0u;
-    update_rejected_log();
-    adapter.cycle_window_sum = 0u;
-    adapter.cycle_window_calls = 0u;
+    hgdo_init(&self->stab.ctrl, &self->stab.params);
+    memset(&self->stab.out, 0, sizeof self->stab.out);
+    memset(&self->stab.meas, 0, sizeof self->stab.meas);
+    memset(&self->stab.sp, 0, sizeof self->stab.sp);
+    self->stab.yaw_target_valid = false;
+    self->stab.yaw_target_rad = 0.0f;
+    self->stab.setpoint_kind = HGDO_SP_OFF;
+    self->stab.rejected_at_init = self->stab.rejected_at_last_step;
+    self->stab.rejected_at_last_step = self->param_side.rejected;
+    self->stab.apply_rejected = 0u;
+    update_rejected_log(self);
+    self->stab.cycle_window_sum = 0u;
+    self->stab.cycle_window_calls = 0u;
     cycle_counter_enable();
 }
 
-bool controllerOutOfTreeTest(void)
+bool hgdo_adapter_test(const hgdo_adapter_t *self)
 {
-    return hgdo_params_check(&adapter.params, 0, 0u) == HGDO_OK;
+    return hgdo_params_check(&self->stab.params, 0, 0u) == HGDO_OK;
 }
 
-void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
-                         const sensorData_t *sensors, const state_t *state,
-                         const stabilizerStep_t stabilizerStep)
+void hgdo_adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
+                       const sensorData_t *sensors, const state_t *state,
+                       const stabilizerStep_t stabilizerStep)
 {
     uint32_t start = cycle_counter();
-    apply_published_params();
+    apply_published_params(self);
     /* convert into scratch; nothing is kept unless the core accepts the tick */
     hgdo_measurement_t meas;
     hgdo_setpoint_t sp;
     float yaw;
     bool state_ok = measurement_from_firmware(state, sensors, &meas);
-    int32_t kind = setpoint_from_firmware(setpoint, &meas, state_ok, &sp, &yaw);
-    adapter.setpoint_kind = kind;
-    hgdo_step(&adapter.ctrl, &meas, &sp, stabilizerStep, &adapter.out);
-    if (adapter.out.status == HGDO_OK) {
-        adapter.meas = meas;
-        adapter.sp = sp;
+    int32_t kind = setpoint_from_firmware(self, setpoint, &meas, state_ok, &sp, &yaw);
+    self->stab.setpoint_kind = kind;
+    hgdo_step(&self->stab.ctrl, &meas, &sp, stabilizerStep, &self->stab.out);
+    if (self->stab.out.status == HGDO_OK) {
+        self->stab.meas = meas;
+        self->stab.sp = sp;
         if (kind == HGDO_SP_OFF) {
-            adapter.yaw_target_valid = false;
+            self->stab.yaw_target_valid = false;
         } else {
-            adapter.yaw_target_rad = yaw;
-            adapter.yaw_target_valid = true;
-            logs.unsupported_ticks += (kind == HGDO_SP_UNSUPPORTED) ? 1u : 0u;
+            self->stab.yaw_target_rad = yaw;
+            self->stab.yaw_target_valid = true;
+            self->logs.unsupported_ticks += (kind == HGDO_SP_UNSUPPORTED) ? 1u : 0u;
         }
     }
-    write_control(control);
-    update_logs(control, cycle_counter() - start);
+    write_control(self, control);
+    update_logs(self, control, cycle_counter() - start);
 }
 
-const hgdo_measurement_t *hgdo_adapter_measurement(void)
+const hgdo_measurement_t *hgdo_adapter_measurement_of(const hgdo_adapter_t *self)
 {
-    return &adapter.meas;
+    return &self->stab.meas;
 }
 
-const hgdo_setpoint_t *hgdo_adapter_setpoint(void)
+const hgdo_setpoint_t *hgdo_adapter_setpoint_of(const hgdo_adapter_t *self)
 {
-    return &adapter.sp;
+    return &self->stab.sp;
 }
 
-const hgdo_output_t *hgdo_adapter_output(void)
+const hgdo_output_t *hgdo_adapter_output_of(const hgdo_adapter_t *self)
 {
-    return &adapter.out;
+    return &self->stab.out;
 }
 
-const hgdo_params_t *hgdo_adapter_params(void)
+const hgdo_params_t *hgdo_adapter_params_of(const hgdo_adapter_t *self)
 {
-    return &adapter.params;
+    return &self->stab.params;
 }
 
-int32_t hgdo_adapter_setpoint_kind(void)
+int32_t hgdo_adapter_setpoint_kind_of(const hgdo_adapter_t *self)
 {
-    return adapter.setpoint_kind;
+    return self->stab.setpoint_kind;
 }
 
 /* ---- state audit (tests and the fuzz harness) --------------------------------------------- */
@@ -791,64 +807,152 @@ static uint32_t nonfinite_params(const hgdo_params_t *p)
                                sizeof(float));
 }
 
-uint32_t hgdo_adapter_nonfinite_count(void)
+uint32_t hgdo_adapter_nonfinite_count_of(const hgdo_adapter_t *self)
 {
-    const hgdo_controller_t *c = &adapter.ctrl;
-    uint32_t bad = nonfinite_params(&c->params) + nonfinite_params(&adapter.params) +
-                   nonfinite_params(&published.params) + nonfinite_params(&param_side.params);
+    const hgdo_controller_t *c = &self->stab.ctrl;
+    uint32_t bad = nonfinite_params(&c->params) + nonfinite_params(&self->stab.params) +
+                   nonfinite_params(&self->published.params) +
+                   nonfinite_params(&self->param_side.params);
     bad += hgdo_state_finite(c) ? 0u : 1u; /* the core's own audit of its state */
-    bad += NONFINITE_FIELD(adapter.meas) + NONFINITE_FIELD(adapter.sp.position_m) +
-           NONFINITE_FIELD(adapter.sp.velocity_mps) + NONFINITE_FIELD(adapter.sp.acceleration_mps2) +
-           NONFINITE_FIELD(adapter.sp.yaw_rad) + NONFINITE_FIELD(adapter.sp.eta_rad) +
-           NONFINITE_FIELD(adapter.sp.thrust_n) + NONFINITE_FIELD(adapter.yaw_target_rad);
-    bad += count_nonfinite(adapter.out.motor,
+    const hgdo_setpoint_t *sp = &self->stab.sp;
+    bad += NONFINITE_FIELD(self->stab.meas) + NONFINITE_FIELD(sp->position_m) +
+           NONFINITE_FIELD(sp->velocity_mps) + NONFINITE_FIELD(sp->acceleration_mps2) +
+           NONFINITE_FIELD(sp->yaw_rad) + NONFINITE_FIELD(sp->eta_rad) +
+           NONFINITE_FIELD(sp->thrust_n) + NONFINITE_FIELD(self->stab.yaw_target_rad);
+    bad += count_nonfinite(self->stab.out.motor,
                            offsetof(hgdo_output_t, status) / sizeof(float));
     /* the accepted tunables; the param variables themselves are the param task's input and
        hold whatever a write in progress put there until its callback checks it */
-    bad += count_nonfinite(&param_side.tunables.eps1, (sizeof(adapter_tunables_t) -
-                                                       offsetof(adapter_tunables_t, eps1)) /
-                                                          sizeof(float));
-    bad += count_nonfinite(logs.dhat1, offsetof(adapter_logs_t, status) / sizeof(float));
+    bad += count_nonfinite(&self->param_side.tunables.eps1,
+                           (sizeof(adapter_tunables_t) - offsetof(adapter_tunables_t, eps1)) /
+                               sizeof(float));
+    bad += count_nonfinite(self->logs.dhat1, offsetof(adapter_logs_t, status) / sizeof(float));
     return bad;
+}
+
+uint32_t hgdo_adapter_size(void)
+{
+    return (uint32_t)sizeof(hgdo_adapter_t);
+}
+
+void hgdo_adapter_defaults(hgdo_adapter_t *self)
+{
+    memset(self, 0, sizeof *self);
+    self->tunables = tunable_defaults;
+}
+
+void hgdo_adapter_param_written(hgdo_adapter_t *self, bool preset_written)
+{
+    if (preset_written) {
+        on_preset_write(self);
+    } else {
+        on_param_write(self);
+    }
+}
+
+/* ---- the firmware's view: one static instance ---------------------------------------------- */
+/* Initialised in .data: the firmware reports a parameter's default from the .data image. */
+static hgdo_adapter_t firmware_adapter = {.tunables = ADAPTER_TUNABLE_DEFAULTS};
+
+hgdo_adapter_t *hgdo_adapter_instance(void)
+{
+    return &firmware_adapter;
+}
+
+void controllerOutOfTreeInit(void)
+{
+    hgdo_adapter_init(&firmware_adapter);
+}
+
+bool controllerOutOfTreeTest(void)
+{
+    return hgdo_adapter_test(&firmware_adapter);
+}
+
+void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
+                         const sensorData_t *sensors, const state_t *state,
+                         const stabilizerStep_t stabilizerStep)
+{
+    hgdo_adapter_step(&firmware_adapter, control, setpoint, sensors, state, stabilizerStep);
+}
+
+const hgdo_measurement_t *hgdo_adapter_measurement(void)
+{
+    return hgdo_adapter_measurement_of(&firmware_adapter);
+}
+
+const hgdo_setpoint_t *hgdo_adapter_setpoint(void)
+{
+    return hgdo_adapter_setpoint_of(&firmware_adapter);
+}
+
+const hgdo_output_t *hgdo_adapter_output(void)
+{
+    return hgdo_adapter_output_of(&firmware_adapter);
+}
+
+const hgdo_params_t *hgdo_adapter_params(void)
+{
+    return hgdo_adapter_params_of(&firmware_adapter);
+}
+
+int32_t hgdo_adapter_setpoint_kind(void)
+{
+    return hgdo_adapter_setpoint_kind_of(&firmware_adapter);
+}
+
+uint32_t hgdo_adapter_nonfinite_count(void)
+{
+    return hgdo_adapter_nonfinite_count_of(&firmware_adapter);
+}
+
+static void firmware_param_written(void)
+{
+    on_param_write(&firmware_adapter);
+}
+
+static void firmware_preset_written(void)
+{
+    on_preset_write(&firmware_adapter);
 }
 
 /* ---- params and logs: every group.name is at most 25 characters ---------------------------- */
 #define HGDO_PARAM(type, name, address) \
-    PARAM_ADD_WITH_CALLBACK((type) | PARAM_PERSISTENT, name, address, &on_param_write)
+    PARAM_ADD_WITH_CALLBACK((type) | PARAM_PERSISTENT, name, address, &firmware_param_written)
 
 PARAM_GROUP_START(hgdo)
-PARAM_ADD_WITH_CALLBACK(PARAM_UINT8 | PARAM_PERSISTENT, preset, &tunables.preset, &on_preset_write)
-HGDO_PARAM(PARAM_UINT8, observer, &tunables.observer)
-HGDO_PARAM(PARAM_UINT8, outMode, &tunables.out_mode)
-HGDO_PARAM(PARAM_UINT8, pos500, &tunables.pos_500hz)
-HGDO_PARAM(PARAM_FLOAT, eps1, &tunables.eps1)
-HGDO_PARAM(PARAM_FLOAT, eps2, &tunables.eps2)
-HGDO_PARAM(PARAM_FLOAT, lam1x, &tunables.lambda1[0])
-HGDO_PARAM(PARAM_FLOAT, lam1y, &tunables.lambda1[1])
-HGDO_PARAM(PARAM_FLOAT, lam1z, &tunables.lambda1[2])
-HGDO_PARAM(PARAM_FLOAT, k1x, &tunables.k1[0])
-HGDO_PARAM(PARAM_FLOAT, k1y, &tunables.k1[1])
-HGDO_PARAM(PARAM_FLOAT, k1z, &tunables.k1[2])
-HGDO_PARAM(PARAM_FLOAT, L1x, &tunables.gain_l1[0])
-HGDO_PARAM(PARAM_FLOAT, L1y, &tunables.gain_l1[1])
-HGDO_PARAM(PARAM_FLOAT, L1z, &tunables.gain_l1[2])
-HGDO_PARAM(PARAM_FLOAT, mu1, &tunables.mu1)
-HGDO_PARAM(PARAM_FLOAT, lam2r, &tunables.lambda2[0])
-HGDO_PARAM(PARAM_FLOAT, lam2p, &tunables.lambda2[1])
-HGDO_PARAM(PARAM_FLOAT, lam2y, &tunables.lambda2[2])
-HGDO_PARAM(PARAM_FLOAT, k2r, &tunables.k2[0])
-HGDO_PARAM(PARAM_FLOAT, k2p, &tunables.k2[1])
-HGDO_PARAM(PARAM_FLOAT, k2y, &tunables.k2[2])
-HGDO_PARAM(PARAM_FLOAT, L2r, &tunables.gain_l2[0])
-HGDO_PARAM(PARAM_FLOAT, L2p, &tunables.gain_l2[1])
-HGDO_PARAM(PARAM_FLOAT, L2y, &tunables.gain_l2[2])
-HGDO_PARAM(PARAM_FLOAT, mu2, &tunables.mu2)
-HGDO_PARAM(PARAM_FLOAT, refWn, &tunables.ref_wn)
-HGDO_PARAM(PARAM_FLOAT, mass, &tunables.mass)
-HGDO_PARAM(PARAM_FLOAT, motorTau, &tunables.motor_tau)
-HGDO_PARAM(PARAM_FLOAT, tiltMax, &tunables.tilt_max_deg)
-HGDO_PARAM(PARAM_FLOAT, dhat1Max, &tunables.dhat1_max)
-HGDO_PARAM(PARAM_FLOAT, dhat2Max, &tunables.dhat2_max)
+PARAM_ADD_WITH_CALLBACK(PARAM_UINT8 | PARAM_PERSISTENT, preset, &firmware_adapter.tunables.preset, &firmware_preset_written)
+HGDO_PARAM(PARAM_UINT8, observer, &firmware_adapter.tunables.observer)
+HGDO_PARAM(PARAM_UINT8, outMode, &firmware_adapter.tunables.out_mode)
+HGDO_PARAM(PARAM_UINT8, pos500, &firmware_adapter.tunables.pos_500hz)
+HGDO_PARAM(PARAM_FLOAT, eps1, &firmware_adapter.tunables.eps1)
+HGDO_PARAM(PARAM_FLOAT, eps2, &firmware_adapter.tunables.eps2)
+HGDO_PARAM(PARAM_FLOAT, lam1x, &firmware_adapter.tunables.lambda1[0])
+HGDO_PARAM(PARAM_FLOAT, lam1y, &firmware_adapter.tunables.lambda1[1])
+HGDO_PARAM(PARAM_FLOAT, lam1z, &firmware_adapter.tunables.lambda1[2])
+HGDO_PARAM(PARAM_FLOAT, k1x, &firmware_adapter.tunables.k1[0])
+HGDO_PARAM(PARAM_FLOAT, k1y, &firmware_adapter.tunables.k1[1])
+HGDO_PARAM(PARAM_FLOAT, k1z, &firmware_adapter.tunables.k1[2])
+HGDO_PARAM(PARAM_FLOAT, L1x, &firmware_adapter.tunables.gain_l1[0])
+HGDO_PARAM(PARAM_FLOAT, L1y, &firmware_adapter.tunables.gain_l1[1])
+HGDO_PARAM(PARAM_FLOAT, L1z, &firmware_adapter.tunables.gain_l1[2])
+HGDO_PARAM(PARAM_FLOAT, mu1, &firmware_adapter.tunables.mu1)
+HGDO_PARAM(PARAM_FLOAT, lam2r, &firmware_adapter.tunables.lambda2[0])
+HGDO_PARAM(PARAM_FLOAT, lam2p, &firmware_adapter.tunables.lambda2[1])
+HGDO_PARAM(PARAM_FLOAT, lam2y, &firmware_adapter.tunables.lambda2[2])
+HGDO_PARAM(PARAM_FLOAT, k2r, &firmware_adapter.tunables.k2[0])
+HGDO_PARAM(PARAM_FLOAT, k2p, &firmware_adapter.tunables.k2[1])
+HGDO_PARAM(PARAM_FLOAT, k2y, &firmware_adapter.tunables.k2[2])
+HGDO_PARAM(PARAM_FLOAT, L2r, &firmware_adapter.tunables.gain_l2[0])
+HGDO_PARAM(PARAM_FLOAT, L2p, &firmware_adapter.tunables.gain_l2[1])
+HGDO_PARAM(PARAM_FLOAT, L2y, &firmware_adapter.tunables.gain_l2[2])
+HGDO_PARAM(PARAM_FLOAT, mu2, &firmware_adapter.tunables.mu2)
+HGDO_PARAM(PARAM_FLOAT, refWn, &firmware_adapter.tunables.ref_wn)
+HGDO_PARAM(PARAM_FLOAT, mass, &firmware_adapter.tunables.mass)
+HGDO_PARAM(PARAM_FLOAT, motorTau, &firmware_adapter.tunables.motor_tau)
+HGDO_PARAM(PARAM_FLOAT, tiltMax, &firmware_adapter.tunables.tilt_max_deg)
+HGDO_PARAM(PARAM_FLOAT, dhat1Max, &firmware_adapter.tunables.dhat1_max)
+HGDO_PARAM(PARAM_FLOAT, dhat2Max, &firmware_adapter.tunables.dhat2_max)
 /* the airframe constants in use (the firmware's macros), read-only */
 PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, armLength, &airframe_arm_length_m)
 PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrustMax, &airframe_thrust_max_n)
@@ -858,29 +962,29 @@ PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, cfMass, &airframe_mass_kg)
 PARAM_GROUP_STOP(hgdo)
 
 LOG_GROUP_START(hgdo)
-LOG_ADD(LOG_FLOAT, d1x, &logs.dhat1[0])
-LOG_ADD(LOG_FLOAT, d1y, &logs.dhat1[1])
-LOG_ADD(LOG_FLOAT, d1z, &logs.dhat1[2])
-LOG_ADD(LOG_FLOAT, d2x, &logs.dhat2[0])
-LOG_ADD(LOG_FLOAT, d2y, &logs.dhat2[1])
-LOG_ADD(LOG_FLOAT, d2z, &logs.dhat2[2])
-LOG_ADD(LOG_FLOAT, s1x, &logs.s1[0])
-LOG_ADD(LOG_FLOAT, s1y, &logs.s1[1])
-LOG_ADD(LOG_FLOAT, s1z, &logs.s1[2])
-LOG_ADD(LOG_FLOAT, s2x, &logs.s2[0])
-LOG_ADD(LOG_FLOAT, s2y, &logs.s2[1])
-LOG_ADD(LOG_FLOAT, s2z, &logs.s2[2])
-LOG_ADD(LOG_FLOAT, thrust, &logs.thrust)
-LOG_ADD(LOG_FLOAT, tqx, &logs.torque[0])
-LOG_ADD(LOG_FLOAT, tqy, &logs.torque[1])
-LOG_ADD(LOG_FLOAT, tqz, &logs.torque[2])
-LOG_ADD(LOG_INT8, status, &logs.status)
-LOG_ADD(LOG_UINT8, spKind, &logs.setpoint_kind)
-LOG_ADD(LOG_UINT16, flags, &logs.flags)
-LOG_ADD(LOG_UINT32, nBadIn, &logs.bad_input_ticks)
-LOG_ADD(LOG_UINT32, nRejPar, &logs.rejected_params)
-LOG_ADD(LOG_UINT32, nUnsup, &logs.unsupported_ticks)
-LOG_ADD(LOG_UINT32, cyc, &logs.cycles_last)
-LOG_ADD(LOG_UINT32, cycMax, &logs.cycles_max)
-LOG_ADD(LOG_FLOAT, cycMean, &logs.cycles_mean)
+LOG_ADD(LOG_FLOAT, d1x, &firmware_adapter.logs.dhat1[0])
+LOG_ADD(LOG_FLOAT, d1y, &firmware_adapter.logs.dhat1[1])
+LOG_ADD(LOG_FLOAT, d1z, &firmware_adapter.logs.dhat1[2])
+LOG_ADD(LOG_FLOAT, d2x, &firmware_adapter.logs.dhat2[0])
+LOG_ADD(LOG_FLOAT, d2y, &firmware_adapter.logs.dhat2[1])
+LOG_ADD(LOG_FLOAT, d2z, &firmware_adapter.logs.dhat2[2])
+LOG_ADD(LOG_FLOAT, s1x, &firmware_adapter.logs.s1[0])
+LOG_ADD(LOG_FLOAT, s1y, &firmware_adapter.logs.s1[1])
+LOG_ADD(LOG_FLOAT, s1z, &firmware_adapter.logs.s1[2])
+LOG_ADD(LOG_FLOAT, s2x, &firmware_adapter.logs.s2[0])
+LOG_ADD(LOG_FLOAT, s2y, &firmware_adapter.logs.s2[1])
+LOG_ADD(LOG_FLOAT, s2z, &firmware_adapter.logs.s2[2])
+LOG_ADD(LOG_FLOAT, thrust, &firmware_adapter.logs.thrust)
+LOG_ADD(LOG_FLOAT, tqx, &firmware_adapter.logs.torque[0])
+LOG_ADD(LOG_FLOAT, tqy, &firmware_adapter.logs.torque[1])
+LOG_ADD(LOG_FLOAT, tqz, &firmware_adapter.logs.torque[2])
+LOG_ADD(LOG_INT8, status, &firmware_adapter.logs.status)
+LOG_ADD(LOG_UINT8, spKind, &firmware_adapter.logs.setpoint_kind)
+LOG_ADD(LOG_UINT16, flags, &firmware_adapter.logs.flags)
+LOG_ADD(LOG_UINT32, nBadIn, &firmware_adapter.logs.bad_input_ticks)
+LOG_ADD(LOG_UINT32, nRejPar, &firmware_adapter.logs.rejected_params)
+LOG_ADD(LOG_UINT32, nUnsup, &firmware_adapter.logs.unsupported_ticks)
+LOG_ADD(LOG_UINT32, cyc, &firmware_adapter.logs.cycles_last)
+LOG_ADD(LOG_UINT32, cycMax, &firmware_adapter.logs.cycles_max)
+LOG_ADD(LOG_FLOAT, cycMean, &firmware_adapter.logs.cycles_mean)
 LOG_GROUP_STOP(hgdo)

@@ -6,9 +6,11 @@
 #ifndef HGDO_ADAPTER_H
 #define HGDO_ADAPTER_H
 
+#include <stdbool.h>
 #include <stdint.h>
 
 #include "hgdo.h"
+#include "stabilizer_types.h"
 
 /* HGDO_FW_CDEF_BEGIN */
 /** Output modes of the adapter (param hgdo.outMode). */
@@ -33,6 +35,28 @@ const hgdo_params_t *hgdo_adapter_params(void);
 int32_t hgdo_adapter_setpoint_kind(void);
 /** Non-finite floats in all adapter and controller state (0 after any input, any write). */
 uint32_t hgdo_adapter_nonfinite_count(void);
+
+/** One adapter instance: all its state (controller, applied and staged params, tunables, logs,
+    yaw target). The functions above and controllerOutOfTree* work on the firmware's static
+    instance (hgdo_adapter_instance()); the _of and hgdo_adapter_* functions below on any. */
+typedef struct hgdo_adapter hgdo_adapter_t;
+uint32_t hgdo_adapter_size(void);               /**< bytes to allocate for an instance */
+void hgdo_adapter_defaults(hgdo_adapter_t *self); /**< a fresh instance, tunables at defaults */
+hgdo_adapter_t *hgdo_adapter_instance(void);    /**< the firmware's static instance */
+void hgdo_adapter_init(hgdo_adapter_t *self);   /**< controllerOutOfTreeInit */
+bool hgdo_adapter_test(const hgdo_adapter_t *self);
+void hgdo_adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
+                       const sensorData_t *sensors, const state_t *state,
+                       const stabilizerStep_t stabilizerStep);
+/** What a param callback does after a write to this instance's tunables: the preset
+    (preset_written true) reloads every tunable; any other validates the set. */
+void hgdo_adapter_param_written(hgdo_adapter_t *self, bool preset_written);
+const hgdo_measurement_t *hgdo_adapter_measurement_of(const hgdo_adapter_t *self);
+const hgdo_setpoint_t *hgdo_adapter_setpoint_of(const hgdo_adapter_t *self);
+const hgdo_output_t *hgdo_adapter_output_of(const hgdo_adapter_t *self);
+const hgdo_params_t *hgdo_adapter_params_of(const hgdo_adapter_t *self);
+int32_t hgdo_adapter_setpoint_kind_of(const hgdo_adapter_t *self);
+uint32_t hgdo_adapter_nonfinite_count_of(const hgdo_adapter_t *self);
 /* HGDO_FW_CDEF_END */
 
 #endif

@@ -72,7 +72,22 @@ CF_MASS_KG = _airframe_constant("cfMass")
 class FirmwareController:
     """Drive the adapter's ``controllerOutOfTree`` from Python, as stabilizer.c does."""
 
-    def __init__(self, preset: Optional[str] = "crazyflie"):
+    _own = False  # the static instance unless __init__ says otherwise
+
+    def __init__(self, preset: Optional[str] = "crazyflie", own_instance: bool = False):
+        """``own_instance=False``: the firmware's static adapter instance, what the
+        ``controllerOutOfTree*`` entry points and the param/log tables drive (one per process,
+        as on the vehicle). ``own_instance=True``: a fresh adapter instance of its own (the
+        adapter's self-struct, tunables at their defaults), independent of every other, with
+        the same param and log names."""
+        if own_instance:
+            self._buffer = ffi.new("char[]", lib.hgdo_adapter_size())
+            self._self = ffi.cast("hgdo_adapter_t *", self._buffer)
+            lib.hgdo_adapter_defaults(self._self)
+        else:
+            self._self = lib.hgdo_adapter_instance()
+        self._own = own_instance
+        self._static_base = int(ffi.cast("uintptr_t", lib.hgdo_adapter_instance()))
         self._params = _table(lib.hgdo_host_param_table_hgdo(), "hgdo")
         self._logs = _table(lib.hgdo_host_log_table_hgdo(), "hgdo")
         self.control = ffi.new("control_t *")
@@ -88,19 +103,19 @@ class FirmwareController:
     # ---- the three entry points ----------------------------------------------------------
     def init(self) -> None:
         """controllerOutOfTreeInit: what a controller switch runs."""
-        lib.controllerOutOfTreeInit()
+        lib.hgdo_adapter_init(self._self)
 
     def test(self) -> bool:
         """controllerOutOfTreeTest."""
-        return bool(lib.controllerOutOfTreeTest())
+        return bool(lib.hgdo_adapter_test(self._self))
 
     def step(self, stabilizer_step: int) -> None:
         """controllerOutOfTree on the current ``state``/``sensors``/``setpoint`` structs;
         the result is in ``control``. The step counter starts at 1, as the firmware's."""
         if not 0 <= stabilizer_step <= 0xFFFFFFFF:
             raise ValueError(f"stabilizer_step: must be in 0..2^32-1, got {stabilizer_step}")
-        lib.controllerOutOfTree(self.control, self.setpoint, self.sensors, self.state,
-                                stabilizer_step)
+        lib.hgdo_adapter_step(self._self, self.control, self.setpoint, self.sensors, self.state,
+                              stabilizer_step)
 
     # ---- parameters (what the param task does) -------------------------------------------
     def param_names(self) -> list:
@@ -121,8 +136,18 @@ class FirmwareController:
     def get_param(self, name: str):
         _, entry = self._param_entry(name)
         ctype = PARAM_TYPES[entry.type & 0x0F][0]
-        value = ffi.cast(f"{ctype} *", entry.address)[0]
+        value = ffi.cast(f"{ctype} *", self._address(entry))[0]
         return float(value) if ctype == "float" else int(value)
+
+    def _address(self, entry):
+        """Where a table entry's variable lives in this instance: the tables point into the
+        static instance; the same offset in this one (read-only constants lie outside)."""
+        if not self._own:
+            return entry.address
+        offset = int(ffi.cast("uintptr_t", entry.address)) - self._static_base
+        if 0 <= offset < lib.hgdo_adapter_size():
+            return ffi.cast("char *", self._self) + offset
+        return entry.address
 
     def set_param(self, name: str, value) -> None:
         """Write a parameter and run its callback, as the param task does after a write from
@@ -139,8 +164,11 @@ class FirmwareController:
             value = int(value)
             if not lo <= value <= hi:
                 raise ParamError(full, f"{value} does not fit {ctype}")
-        ffi.cast(f"{ctype} *", entry.address)[0] = value
-        if entry.callback != ffi.NULL:
+        ffi.cast(f"{ctype} *", self._address(entry))[0] = value
+        if entry.callback != ffi.NULL and self._own:
+            # the table's callback acts on the static instance; the same for this one
+            lib.hgdo_adapter_param_written(self._self, full == "hgdo.preset")
+        elif entry.callback != ffi.NULL:
             entry.callback()
 
     # ---- logs ---------------------------------------------------------------------------
@@ -153,21 +181,29 @@ class FirmwareController:
             raise KeyError(f"no log variable {full!r} (known: {', '.join(self.log_names())})")
         entry = self._logs[full]
         ctype = LOG_TYPES[entry.type]
-        value = ffi.cast(f"{ctype} *", entry.address)[0]
+        value = ffi.cast(f"{ctype} *", self._address(entry))[0]
         return float(value) if ctype == "float" else int(value)
 
     # ---- what the core saw ----------------------------------------------------------------
     def core_measurement(self) -> np.void:
-        return _record(lib.hgdo_adapter_measurement(), MEASUREMENT_DTYPE)
+        return _record(lib.hgdo_adapter_measurement_of(self._self), MEASUREMENT_DTYPE)
 
     def core_setpoint(self) -> np.void:
-        return _record(lib.hgdo_adapter_setpoint(), SETPOINT_DTYPE)
+        return _record(lib.hgdo_adapter_setpoint_of(self._self), SETPOINT_DTYPE)
 
     def core_output(self) -> np.void:
-        return _record(lib.hgdo_adapter_output(), OUTPUT_DTYPE)
+        return _record(lib.hgdo_adapter_output_of(self._self), OUTPUT_DTYPE)
 
     def setpoint_kind(self) -> str:
-        return SETPOINT_KINDS[lib.hgdo_adapter_setpoint_kind()]
+        return SETPOINT_KINDS[lib.hgdo_adapter_setpoint_kind_of(self._self)]
+
+    def applied_params(self):
+        """The parameter set this instance flies (an hgdo_params_t pointer, read-only)."""
+        return lib.hgdo_adapter_params_of(self._self)
+
+    def nonfinite_count(self) -> int:
+        """Non-finite floats anywhere in this instance's adapter and controller state."""
+        return int(lib.hgdo_adapter_nonfinite_count_of(self._self))
 
     # ---- control_t to motors (the firmware's power distribution) -------------------------
     def motor_commands(self) -> np.ndarray:

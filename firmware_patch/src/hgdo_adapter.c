@@ -363,12 +363,13 @@ static bool finite_abs_below(float v, float limit)
     return v >= -limit && v <= limit; /* false for NaN */
 }
 
+/* The norm check alone covers every component: a NaN or Inf component, or one whose square
+   overflows, makes n NaN or Inf (the squares are >= 0, so no Inf - Inf), and |n - 1| <= 0.02
+   bounds each |component| by sqrt(1.02). */
 static bool quaternion_valid(const quaternion_t *q)
 {
-    float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w; /* Inf/NaN stay so */
-    return finite_abs_below(q->x, 2.0f) && finite_abs_below(q->y, 2.0f) &&
-           finite_abs_below(q->z, 2.0f) && finite_abs_below(q->w, 2.0f) &&
-           finite_abs_below(n - 1.0f, QUATERNION_NORM_SQ_TOLERANCE);
+    float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w;
+    return finite_abs_below(n - 1.0f, QUATERNION_NORM_SQ_TOLERANCE);
 }
 
 /* Estimator angles in degrees, accepted within their ranges (atan2: +-180, asin: +-90) plus a

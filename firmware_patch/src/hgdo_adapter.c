@@ -428,7 +428,7 @@ static bool measurement_from_firmware(const state_t *state, const sensorData_t *
 /* Candidate yaw target from the setpoint: absolute, integrated rate, the full-state
    quaternion's yaw, or held. Adapter state changes only after the core accepted the tick. */
 static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
-                       const hgdo_measurement_t *m, float dt_s, float *yaw)
+                       const hgdo_measurement_t *m, float *yaw)
 {
     float target = self->stab.yaw_target_valid ? self->stab.yaw_target_rad : m->eta_rad[2];
     if (s->mode.quat == modeAbs) {
@@ -442,6 +442,7 @@ static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
             return false;
         }
         /* at most 0.063 rad per step: one wrap keeps it in [-pi, pi] */
+        float dt_s = 1.0f / (float)self->stab.params.tick_rate_hz;
         target += s->attitudeRate.yaw * DEG_TO_RAD * dt_s;
         if (target > 3.14159265f) {
             target -= 6.28318531f;
@@ -484,38 +485,52 @@ static int32_t classify(const setpoint_t *s)
  * feed-forward the high-level commander (and a full-state setpoint) sends; modeVelocity (or
  * modeDisable on x/y) tracks velocity only (the position target follows the vehicle, so e = 0).
  */
+static inline __attribute__((always_inline)) void
+position_axis(stab_mode_t mode, float pos, float vel, float acc, float measured, float *sp_pos,
+              float *sp_vel, float *sp_acc)
+{
+    bool abs = mode == modeAbs;
+    *sp_pos = abs ? pos : measured;
+    *sp_vel = (abs || mode == modeVelocity) ? vel : 0.0f;
+    *sp_acc = abs ? acc : 0.0f;
+}
+
+/* Writes every field the core reads in position mode (the attitude fields to 0). */
 static void position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m,
                               hgdo_setpoint_t *sp)
 {
-    const stab_mode_t modes[3] = {s->mode.x, s->mode.y, s->mode.z};
-    const float pos[3] = {s->position.x, s->position.y, s->position.z};
-    float vel[3] = {s->velocity.x, s->velocity.y, s->velocity.z};
-    const float acc[3] = {s->acceleration.x, s->acceleration.y, s->acceleration.z};
+    float vx = s->velocity.x, vy = s->velocity.y;
     if (s->velocity_body) {
         /* body-yaw frame (the client's hover mode) to world */
         float c = cosf(m->eta_rad[2]), sn = sinf(m->eta_rad[2]);
-        float vx = vel[0], vy = vel[1];
-        vel[0] = c * vx - sn * vy;
-        vel[1] = sn * vx + c * vy;
+        float bx = vx, by = vy;
+        vx = c * bx - sn * by;
+        vy = sn * bx + c * by;
     }
     sp->mode = HGDO_MODE_POSITION;
-    for (int i = 0; i < 3; i++) {
-        if (modes[i] == modeAbs) {
-            sp->position_m[i] = pos[i];
-            sp->velocity_mps[i] = vel[i];
-            sp->acceleration_mps2[i] = acc[i];
-        } else {
-            sp->position_m[i] = m->position_m[i];
-            sp->velocity_mps[i] = (modes[i] == modeVelocity) ? vel[i] : 0.0f;
-            sp->acceleration_mps2[i] = 0.0f;
-        }
-    }
+    position_axis(s->mode.x, s->position.x, vx, s->acceleration.x, m->position_m[0],
+                  &sp->position_m[0], &sp->velocity_mps[0], &sp->acceleration_mps2[0]);
+    position_axis(s->mode.y, s->position.y, vy, s->acceleration.y, m->position_m[1],
+                  &sp->position_m[1], &sp->velocity_mps[1], &sp->acceleration_mps2[1]);
+    position_axis(s->mode.z, s->position.z, s->velocity.z, s->acceleration.z, m->position_m[2],
+                  &sp->position_m[2], &sp->velocity_mps[2], &sp->acceleration_mps2[2]);
+    sp->eta_rad[0] = 0.0f;
+    sp->eta_rad[1] = 0.0f;
+    sp->eta_rad[2] = 0.0f;
+    sp->thrust_n = 0.0f;
 }
 
+/* Writes every field the core reads in attitude mode (the position fields to 0). */
 static void attitude_setpoint(const hgdo_adapter_t *self, const setpoint_t *s, bool level,
                               float yaw, hgdo_setpoint_t *sp)
 {
     sp->mode = HGDO_MODE_ATTITUDE;
+    for (int i = 0; i < 3; i++) {
+        sp->position_m[i] = 0.0f;
+        sp->velocity_mps[i] = 0.0f;
+        sp->acceleration_mps2[i] = 0.0f;
+    }
+    sp->yaw_rad = 0.0f;
     if (level) {
         sp->eta_rad[0] = 0.0f;
         sp->eta_rad[1] = 0.0f;
@@ -540,16 +555,19 @@ static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint
                                       const hgdo_measurement_t *m, bool input_ok,
                                       hgdo_setpoint_t *sp, float *yaw)
 {
-    memset(sp, 0, sizeof *sp);
-    float dt_tick = 1.0f / (float)self->stab.params.tick_rate_hz;
+    /* Every path writes each field the core reads: an invalid mode is rejected before any
+       other field is read (hgdo_inputs_valid), position and attitude write all of theirs, and
+       the rare off setpoint is cleared whole. */
     int32_t kind = classify(s);
     *yaw = 0.0f;
     if (kind == HGDO_SP_OFF) {
+        memset(sp, 0, sizeof *sp);
         sp->mode = input_ok ? HGDO_MODE_OFF : CORE_MODE_BAD_INPUT;
         return kind;
     }
     if (!input_ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-        !yaw_target(self, s, m, dt_tick, yaw)) {
+        !yaw_target(self, s, m, yaw)) {
+        memset(sp, 0, sizeof *sp);
         sp->mode = CORE_MODE_BAD_INPUT;
         *yaw = 0.0f;
         return kind;

@@ -128,8 +128,8 @@ typedef struct {
 /* ---- logged values (log group "hgdo") ----------------------------------------------------- */
 #define CYCLE_WINDOW_CALLS 1000u /* cycMean: 1 s of 1 kHz steps */
 
+/* d1*, d2*, s1*, s2* are logged straight from the core's output (stab.out), not copied. */
 typedef struct {
-    float dhat1[3], dhat2[3], s1[3], s2[3];
     float thrust, torque[3];
     float cycles_mean;
     int8_t status;
@@ -634,10 +634,6 @@ static void update_rejected_log(hgdo_adapter_t *self)
 static void update_logs(hgdo_adapter_t *self, const control_t *control, uint32_t cycles)
 {
     const hgdo_output_t *o = &self->stab.out;
-    copy3(self->logs.dhat1, o->dhat1_mps2);
-    copy3(self->logs.dhat2, o->dhat2_radps2);
-    copy3(self->logs.s1, o->s1);
-    copy3(self->logs.s2, o->s2);
     if (control->controlMode == controlModeForceTorque) {
         self->logs.thrust = control->thrustSi; /* what was sent */
         copy3(self->logs.torque, control->torque);
@@ -845,7 +841,7 @@ uint32_t hgdo_adapter_nonfinite_count_of(const hgdo_adapter_t *self)
     bad += count_nonfinite(&self->param_side.tunables.eps1,
                            (sizeof(adapter_tunables_t) - offsetof(adapter_tunables_t, eps1)) /
                                sizeof(float));
-    bad += count_nonfinite(self->logs.dhat1, offsetof(adapter_logs_t, status) / sizeof(float));
+    bad += count_nonfinite(&self->logs.thrust, offsetof(adapter_logs_t, status) / sizeof(float));
     return bad;
 }
 
@@ -981,18 +977,18 @@ PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, cfMass, &airframe_mass_kg)
 PARAM_GROUP_STOP(hgdo)
 
 LOG_GROUP_START(hgdo)
-LOG_ADD(LOG_FLOAT, d1x, &firmware_adapter.logs.dhat1[0])
-LOG_ADD(LOG_FLOAT, d1y, &firmware_adapter.logs.dhat1[1])
-LOG_ADD(LOG_FLOAT, d1z, &firmware_adapter.logs.dhat1[2])
-LOG_ADD(LOG_FLOAT, d2x, &firmware_adapter.logs.dhat2[0])
-LOG_ADD(LOG_FLOAT, d2y, &firmware_adapter.logs.dhat2[1])
-LOG_ADD(LOG_FLOAT, d2z, &firmware_adapter.logs.dhat2[2])
-LOG_ADD(LOG_FLOAT, s1x, &firmware_adapter.logs.s1[0])
-LOG_ADD(LOG_FLOAT, s1y, &firmware_adapter.logs.s1[1])
-LOG_ADD(LOG_FLOAT, s1z, &firmware_adapter.logs.s1[2])
-LOG_ADD(LOG_FLOAT, s2x, &firmware_adapter.logs.s2[0])
-LOG_ADD(LOG_FLOAT, s2y, &firmware_adapter.logs.s2[1])
-LOG_ADD(LOG_FLOAT, s2z, &firmware_adapter.logs.s2[2])
+LOG_ADD(LOG_FLOAT, d1x, &firmware_adapter.stab.out.dhat1_mps2[0])
+LOG_ADD(LOG_FLOAT, d1y, &firmware_adapter.stab.out.dhat1_mps2[1])
+LOG_ADD(LOG_FLOAT, d1z, &firmware_adapter.stab.out.dhat1_mps2[2])
+LOG_ADD(LOG_FLOAT, d2x, &firmware_adapter.stab.out.dhat2_radps2[0])
+LOG_ADD(LOG_FLOAT, d2y, &firmware_adapter.stab.out.dhat2_radps2[1])
+LOG_ADD(LOG_FLOAT, d2z, &firmware_adapter.stab.out.dhat2_radps2[2])
+LOG_ADD(LOG_FLOAT, s1x, &firmware_adapter.stab.out.s1[0])
+LOG_ADD(LOG_FLOAT, s1y, &firmware_adapter.stab.out.s1[1])
+LOG_ADD(LOG_FLOAT, s1z, &firmware_adapter.stab.out.s1[2])
+LOG_ADD(LOG_FLOAT, s2x, &firmware_adapter.stab.out.s2[0])
+LOG_ADD(LOG_FLOAT, s2y, &firmware_adapter.stab.out.s2[1])
+LOG_ADD(LOG_FLOAT, s2z, &firmware_adapter.stab.out.s2[2])
 LOG_ADD(LOG_FLOAT, thrust, &firmware_adapter.logs.thrust)
 LOG_ADD(LOG_FLOAT, tqx, &firmware_adapter.logs.torque[0])
 LOG_ADD(LOG_FLOAT, tqy, &firmware_adapter.logs.torque[1])

@@ -757,7 +757,8 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     const hgdo_derived_t *d = &c->derived;
     hgdo_trig_t trig; /* shared by H(eta) and b(eta) */
     hgdo_trig_of(m->eta_rad, &trig);
-    float eta_dot[3];
+    /* every result is written straight into out (no staging copies) */
+    float *eta_dot = out->eta_dot_radps;
     hgdo_euler_rates_trig(&trig, m->gyro_radps, eta_dot);
 
     /* w2 over the interval that ends now: f2 at its start (x_prev), the torque applied then */
@@ -772,32 +773,27 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     }
     hgdo_observer_update(&c->obs2, &d->obs2, eta_dot, w2);
 
-    float ref[3], ref_dot[3], ref_ddot[3];
+    float *ref = out->eta_ref_rad, *ref_dot = out->eta_ref_dot_radps;
+    float *ref_ddot = out->eta_ref_ddot_radps2;
     hgdo_ref_step(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
 
     float dhat_law[3];
     uint32_t flags = hgdo_law_estimate(c, c->obs2.dhat, p->dhat2_limit_radps2, dhat_law);
     hgdo_smc_attitude(c, m->eta_rad, eta_dot, ref, ref_dot, ref_ddot, dhat_law, out);
 
-    float thrust_app;
-    float torque_app[3];
     if (p->mixer == HGDO_MIXER_PLUS_PAPER) {
-        flags |= hgdo_mix_plus(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor, &thrust_app,
-                               torque_app);
+        flags |= hgdo_mix_plus(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor,
+                               &out->thrust_n, out->torque_nm);
     } else {
-        flags |= hgdo_mix_x(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor, &thrust_app,
-                            torque_app);
+        flags |= hgdo_mix_x(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor, &out->thrust_n,
+                            out->torque_nm);
     }
+    const float thrust_app = out->thrust_n;
+    const float *torque_app = out->torque_nm;
     out->thrust_cmd_n = c->thrust_cmd_n;
-    out->thrust_n = thrust_app;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        out->torque_nm[i] = torque_app[i];
         out->dhat2_radps2[i] = c->obs2.dhat[i];
-        out->eta_ref_rad[i] = ref[i];
-        out->eta_ref_dot_radps[i] = ref_dot[i];
-        out->eta_ref_ddot_radps2[i] = ref_ddot[i];
-        out->eta_dot_radps[i] = eta_dot[i];
     }
 
     /* What the observers see of this interval: the applied wrench, optionally through the

@@ -377,11 +377,22 @@ static bool quaternion_valid(const quaternion_t *q)
 #define ATTITUDE_ROLL_YAW_LIMIT_DEG 180.01f
 #define ATTITUDE_PITCH_LIMIT_DEG 90.01f
 
+/* |x| <= limit on the IEEE-754 patterns, sign shifted out: for non-negative floats the
+   order of the patterns is the order of the values, and NaN and Inf lie above every finite
+   limit, so this is exactly finite_abs_below(x, limit), in integer compares (no VCMP/VMRS). */
+static inline uint32_t magnitude_bits(float x)
+{
+    uint32_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    return bits << 1;
+}
+
 static bool attitude_valid(const attitude_t *a)
 {
-    return finite_abs_below(a->roll, ATTITUDE_ROLL_YAW_LIMIT_DEG) &&
-           finite_abs_below(a->pitch, ATTITUDE_PITCH_LIMIT_DEG) &&
-           finite_abs_below(a->yaw, ATTITUDE_ROLL_YAW_LIMIT_DEG);
+    const uint32_t roll_yaw_limit = magnitude_bits(ATTITUDE_ROLL_YAW_LIMIT_DEG);
+    return magnitude_bits(a->roll) <= roll_yaw_limit &&
+           magnitude_bits(a->pitch) <= magnitude_bits(ATTITUDE_PITCH_LIMIT_DEG) &&
+           magnitude_bits(a->yaw) <= roll_yaw_limit;
 }
 
 /* ZYX Euler angles from a valid body-to-world quaternion (stored x, y, z, w), normalised. */

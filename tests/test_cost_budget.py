@@ -31,7 +31,9 @@ BUDGET = json.loads((ROOT / "bench" / "budget.json").read_text())
 MISSING = bench._m4_missing()
 pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".join(MISSING))
 
-# the issue-12 targets of the optimisation that follows (printed, not yet gated)
+# The issue-12 targets (as flown). None is reached yet (at 2b55eb3: mean 984, full 1953, skipped
+# 438), so they are printed with the distance to go; the budget above gates what is reached, and
+# a target joins the gate once met.
 TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
 
 
@@ -67,8 +69,9 @@ def test_instruction_budget(figures, row):
     print(f"\n{row} (emulated Cortex-M4, {figures['ticks']} ticks of {figures['stream']}):\n"
           + _report(row, v, b))
     if row == "as_flown":
-        print("  issue-12 targets: " + ", ".join(f"{k} <= {t} (now {v[k]:.0f})"
-                                                 for k, t in TARGETS.items()))
+        print("  issue-12 targets: " + ", ".join(
+            f"{k} <= {t} (now {v[k]:.0f}, {'reached' if v[k] <= t else 'not yet reached'})"
+            for k, t in TARGETS.items()))
     assert v["full_tick_insns"] <= b["full_tick_insns"], "the worst full tick went over"
     assert v["skipped_tick_insns"] <= b["skipped_tick_insns"], "the worst skipped tick went over"
     assert v["mean_insns_per_tick"] <= b["mean_insns_per_tick"], "the 1 kHz mean went over"

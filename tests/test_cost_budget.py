@@ -31,8 +31,8 @@ BUDGET = json.loads((ROOT / "bench" / "budget.json").read_text())
 MISSING = bench._m4_missing()
 pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".join(MISSING))
 
-# The issue-12 targets (as flown). None is reached yet (at 2b55eb3: mean 984, full 1953, skipped
-# 438), so they are printed with the distance to go; the budget above gates what is reached, and
+# The issue-12 targets (as flown). None is reached yet (mean 974, full 1943, skipped 428 on
+# branch cost-optimise), so they are printed with the distance to go; the budget above gates what is reached, and
 # a target joins the gate once met.
 TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
 

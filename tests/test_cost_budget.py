@@ -32,8 +32,8 @@ MISSING = bench._m4_missing()
 pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".join(MISSING))
 
 # The issue-12 targets (as flown). None is reached yet (mean 974, full 1943, skipped 428 on
-# branch cost-optimise), so they are printed with the distance to go; the budget above gates what is reached, and
-# a target joins the gate once met.
+# branch cost-optimise), so they are printed with the distance to go; the budget gates what
+# is reached, and a target joins the gate once met.
 TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
 
 

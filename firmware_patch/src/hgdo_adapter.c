@@ -183,10 +183,10 @@ typedef struct {
 #define HGDO_OUT_MODE_DEFAULT HGDO_OUT_FORCE /* a build may default to HGDO_OUT_FORCE_TORQUE */
 #endif
 #define ADAPTER_TUNABLE_DEFAULTS                                                               \
-    {HGDO_PRESET_CRAZYFLIE, HGDO_OBSERVER_HGDO, HGDO_OUT_MODE_DEFAULT, 0u, 0.06f, 0.01f,         \
-     {2.0f, 2.0f, 2.5f}, {0.4f, 0.4f, 0.4f}, {1.2f, 1.2f, 2.2f}, 0.5f,                           \
-     {4.0f, 4.0f, 4.0f}, {3.0f, 3.0f, 2.0f}, {5.0f, 5.0f, 3.0f}, 1.0f,                           \
-     40.0f, CF_MASS, 0.05f, 30.0f, 0.5f * 9.81f, 200.0f}
+    {HGDO_PRESET_CRAZYFLIE, HGDO_OBSERVER_HGDO, HGDO_OUT_MODE_DEFAULT, 0u, 0.04f, 0.01f,         \
+     {1.5f, 1.5f, 4.0f}, {0.4f, 0.4f, 0.4f}, {1.2f, 1.2f, 4.2f}, 0.5f,                           \
+     {3.0f, 3.0f, 4.0f}, {1.6f, 1.6f, 2.0f}, {2.4f, 2.4f, 3.0f}, 1.0f,                           \
+     40.0f, CF_MASS, 0.13f, 30.0f, 0.5f * 9.81f, 200.0f}
 
 /* All of one adapter's state (the self-struct pattern of the firmware's controller_lee.c):
    every function below works on the instance it is handed. The firmware's entry points, param

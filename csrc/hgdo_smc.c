@@ -72,17 +72,10 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
         u[1] *= scale;
         flags |= HGDO_FLAG_TILT_LIMIT;
     }
-    /* 3. eq:u3: theta_d = atan2(a, uz), phi_d = atan2(cos(theta_d) b, uz) with
-       a = ux c(psi) + uy s(psi), b = ux s(psi) - uy c(psi). cos(theta_d) = uz/hypot(a, uz)
-       replaces a cosf. uz >= uz_min > 0 (step 1; uz_min >= 0.01 by the parameter check) and
-       atan2(y, x > 0) = atan(y/x): atanf skips atan2f's quadrant logic (the tilt cone keeps
-       |y/uz| <= tan(1.4 rad)). Float32 rounding only; the lockstep tolerances hold. */
+    /* 3. eq:u3 with atan2: theta_d, then phi_d */
     float spsi = sinf(sp->yaw_rad), cpsi = cosf(sp->yaw_rad);
-    float a = u[0] * cpsi + u[1] * spsi;
-    float b = u[0] * spsi - u[1] * cpsi;
-    float theta_d = atanf(a / u[2]);
-    float cos_theta_d = u[2] / sqrtf(a * a + u[2] * u[2]);
-    float phi_d = atanf(cos_theta_d * b / u[2]);
+    float theta_d = atan2f(u[0] * cpsi + u[1] * spsi, u[2]);
+    float phi_d = atan2f(cosf(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
     /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped */
     float thrust = p->mass_kg * sqrtf(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {

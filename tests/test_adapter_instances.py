@@ -10,8 +10,12 @@ import math
 
 import numpy as np
 
+from hgdo import Params
 from hgdo import firmware as fwm
 from hgdo.core import Setpoint
+
+# the crazyflie preset's eps1, the adapter's default (retuned presets move it)
+CRAZYFLIE_EPS1 = np.float32(Params.preset("crazyflie").eps1)
 
 TICKS = 1500
 LOGS = ("hgdo.d1x", "hgdo.d1z", "hgdo.d2x", "hgdo.s1z", "hgdo.s2y", "hgdo.thrust", "hgdo.tqz",
@@ -58,7 +62,7 @@ def test_two_instances_side_by_side_equal_each_alone():
         side_b.append(drive(b, k))
     assert side_a == alone_a
     assert side_b == alone_b
-    assert a.applied_params().eps1 == np.float32(0.06)
+    assert a.applied_params().eps1 == CRAZYFLIE_EPS1
     assert b.applied_params().eps1 == np.float32(0.09)
     assert static.applied_params().eps1 == np.float32(0.07)  # applied, not reset by a or b
     assert a.nonfinite_count() == b.nonfinite_count() == 0
@@ -73,9 +77,9 @@ def test_a_rejected_write_and_a_preset_change_stay_in_their_instance():
     for k in (1, 2):
         drive(a, k)
         drive(b, k)
-    assert a.get_param("hgdo.eps1") == np.float32(0.06) and a.get_log("hgdo.nRejPar") == 1
+    assert a.get_param("hgdo.eps1") == CRAZYFLIE_EPS1 and a.get_log("hgdo.nRejPar") == 1
     assert b.get_log("hgdo.nRejPar") == 0
     assert b.applied_params().eps1 == np.float32(0.01)  # the paper preset's eps1
-    assert a.applied_params().eps1 == np.float32(0.06)
+    assert a.applied_params().eps1 == CRAZYFLIE_EPS1
     # the read-only airframe constants are shared (the firmware's macros)
     assert a.get_param("hgdo.thrustMax") == b.get_param("hgdo.thrustMax") == fwm.THRUST_MAX_N

@@ -20,6 +20,8 @@ import time
 import numpy as np
 import pytest
 
+from hgdo import Params
+
 from test_sitl import SitlProcess, watchdog  # noqa: F401  (the autouse watchdog fixture)
 
 pytest.importorskip("cflib", reason="cflib 0.1.34 not installed (pip install '.[fly]')")
@@ -402,7 +404,8 @@ def test_params_commands_list_set_and_store(tmp_path):
             return p.returncode, p.stdout + p.stderr
 
         code, out = params("list")
-        assert code == 0 and re.search(r"hgdo.eps1\s+0.06 s\s+float\s+RW\s+yes", out), out
+        eps1 = np.float32(Params.preset("crazyflie").eps1)     # the default, as a person reads it
+        assert code == 0 and re.search(rf"hgdo.eps1\s+{eps1!s} s\s+float\s+RW\s+yes", out), out
         assert re.search(r"hgdo.observer\s+hgdo \(1\)\s+uint8_t", out), out
         # no raw float32-as-double reprs (0.05999999865889549); the shortest float32 repr
         # has at most 9 significant digits (THRUST2TORQUE prints as 0.0069928947)

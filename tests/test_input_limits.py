@@ -236,10 +236,25 @@ def _probe_yaw_rate(fw, value):
     fw.setpoint.attitudeRate.yaw = value
 
 
+def _probe_estimator_roll(fw, value):
+    fw.state.attitude.roll = value
+
+
+def _probe_estimator_yaw(fw, value):
+    fw.state.attitude.yaw = value
+
+
+def _probe_estimator_pitch(fw, value):
+    fw.state.attitude.pitch = value
+
+
 # define -> probes (each sets one firmware field to a signed multiple of the limit)
 ADAPTER_PROBES = {
     "QUATERNION_NORM_SQ_TOLERANCE": [_probe_state_quaternion, _probe_setpoint_quaternion],
     "YAW_RATE_LIMIT_DEGPS": [_probe_yaw_rate],
+    # the estimator's angles, which the adapter flies (state->attitude, degrees)
+    "ATTITUDE_ROLL_YAW_LIMIT_DEG": [_probe_estimator_roll, _probe_estimator_yaw],
+    "ATTITUDE_PITCH_LIMIT_DEG": [_probe_estimator_pitch],
 }
 
 

@@ -319,9 +319,12 @@ def test_parameters_written_over_crtp_change_the_simulated_controller():
             assert _until_vehicle_ms(q, now + 50)[-1][1]["hgdo.nRejPar"] == 1
             assert float(link.read_param("hgdo.eps1")) == float32(0.05)
             link.arm(True)
-            # the supervisor becomes "Ready to fly" on its next 25 Hz tick; a take-off sent
-            # before that is ignored, so wait for it as hgdo-fly does
+            # the supervisor becomes "Ready to fly" on its next 25 Hz tick and unblocks the
+            # high-level commander on the tick after (a take-off before that is answered
+            # EBUSY, as on the firmware): wait for the state, then 100 ms of vehicle time
             assert sitl.wait_for(r"-> Ready to fly", 5.0, start=0) is not None, sitl.output()
+            now = _until_vehicle_ms(q, 0)[-1][0]
+            _until_vehicle_ms(q, now + 100)
             link.takeoff(0.5, 1.5)
             t0 = _until_vehicle_ms(q, 0)[-1][0]
             hgdo = [r for r in _until_vehicle_ms(q, t0 + 5000) if r[0] >= t0 + 4500]

@@ -209,11 +209,11 @@ MUTANTS: List[Mutant] = [
       "m->gyro_radps[2] = sensors->gyro.z;",
       "test_firmware_input_limit_rejects_above_and_accepts_below"),
     m("adapter_body_velocity_rotation_sign", "body-frame velocity setpoints rotated by -yaw",
-      ADAPTER, "vel[0] = c * vx - sn * vy;", "vel[0] = c * vx + sn * vy;",
+      ADAPTER, "vx = c * bx - sn * by;", "vx = c * bx + sn * by;",
       "test_body_frame_velocity_setpoint_is_rotated_by_the_measured_yaw"),
     m("adapter_legacy_thrust_scale", "legacy thrust scaled to 2 motors' worth instead of 4",
-      ADAPTER, "s->thrust / LEGACY_THRUST_FULL_SCALE * 4.0f * adapter.params.motor_thrust_max_n",
-      "s->thrust / LEGACY_THRUST_FULL_SCALE * 2.0f * adapter.params.motor_thrust_max_n",
+      ADAPTER, "s->thrust / LEGACY_THRUST_FULL_SCALE * 4.0f * self->stab.params.motor_thrust_max_n",
+      "s->thrust / LEGACY_THRUST_FULL_SCALE * 2.0f * self->stab.params.motor_thrust_max_n",
       "test_firmware_input_limit_rejects_above_and_accepts_below"),
 ]
 

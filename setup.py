@@ -28,6 +28,6 @@ class BuildPyWithBenchSources(build_py):
         (dest / "PACKAGED").write_text("hgdo-bench sources shipped with the package\n")
 
 
-setup(cffi_modules=["python/hgdo/_build_cffi.py:ffibuilder",
-                    "python/hgdo/_build_cffi.py:fw_ffibuilder"],
+setup(cffi_modules=["python/hgdo/controller/_build_cffi.py:ffibuilder",
+                    "python/hgdo/controller/_build_cffi.py:fw_ffibuilder"],
       cmdclass={"build_py": BuildPyWithBenchSources})

@@ -293,7 +293,7 @@ def c_tests(tree: pathlib.Path) -> List[str]:
 # moved next to the copy's package.
 CFFI_DIR = "_mutants_cffi"
 BUILD_CFFI = ("import pathlib, runpy\n"
-              "ns = runpy.run_path('python/hgdo/_build_cffi.py')\n"
+              "ns = runpy.run_path('python/hgdo/controller/_build_cffi.py')\n"
               "for b in ('ffibuilder', 'fw_ffibuilder'):\n"
               f"    out = pathlib.Path(ns[b].compile(tmpdir='{CFFI_DIR}'))\n"
               "    out.replace(pathlib.Path('python/hgdo') / out.name)\n")

@@ -1,13 +1,25 @@
 """hgdo: high-gain disturbance observer + sliding mode control for the Crazyflie 2.1.
 
-The controller is the float32 C core (csrc/), driven through cffi; ``hgdo.reference`` is an
-independent float64 model of the same equations and ``hgdo.plant`` the nonlinear rigid body
-used as truth in simulation.
+The controller is the float32 C core (csrc/), driven through cffi; ``hgdo.controller.reference``
+is an independent float64 model of the same equations and ``hgdo.simulation.plant`` the
+nonlinear rigid body used as truth in simulation.
+
+Subpackages by concern, each importing only those above it:
+``controller`` (bindings, params, float64 reference) <- ``simulation`` (plant, closed loop, C
+fast loop, scenarios, paper reproduction, Monte Carlo) <- ``crazyflie`` (host build of the
+firmware adapter, radio link, hgdo-fly, the simulated Crazyflie) <- ``bench`` and ``cli`` (the
+command-line entry points). The flat module paths of earlier releases (``hgdo.sim``,
+``hgdo.plant``, ``hgdo.firmware``, ...) still import: they are the same module objects.
 """
-from .params import HgdoError, ParamError, Params
-from .core import (FLAGS, MEASUREMENT_DTYPE, MODES, OUTPUT_DTYPE, SETPOINT_DTYPE, Controller,
-                   InputError, Measurement, Setpoint, measurement_array, setpoint_array,
-                   validate)
+import importlib
+import importlib.abc
+import importlib.util
+import sys
+
+from .controller.params import HgdoError, ParamError, Params
+from .controller.core import (FLAGS, MEASUREMENT_DTYPE, MODES, OUTPUT_DTYPE, SETPOINT_DTYPE,
+                              Controller, InputError, Measurement, Setpoint, measurement_array,
+                              setpoint_array, validate)
 
 __version__ = "0.1.0"
 
@@ -16,3 +28,31 @@ __all__ = [
     "measurement_array", "setpoint_array", "validate", "FLAGS", "MODES", "MEASUREMENT_DTYPE",
     "SETPOINT_DTYPE", "OUTPUT_DTYPE",
 ]
+
+# old flat path -> where the module lives now (hgdo.sim is the hgdo-sim command, which also
+# re-exports the closed loop, as the old hgdo.sim held both)
+OLD_PATHS = {
+    "core": "controller.core", "params": "controller.params",
+    "reference": "controller.reference",
+}
+
+
+class _OldPathFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """``import hgdo.plant`` gives the module object of ``hgdo.simulation.plant`` itself (not a
+    copy), so attribute reads and writes through either path agree."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        head, _, tail = fullname.partition(".")
+        if head == __name__ and tail in OLD_PATHS:
+            return importlib.util.spec_from_loader(fullname, self)
+        return None
+
+    def create_module(self, spec):
+        return importlib.import_module(f"{__name__}.{OLD_PATHS[spec.name.partition('.')[2]]}")
+
+    def exec_module(self, module):
+        pass
+
+
+if not any(isinstance(f, _OldPathFinder) for f in sys.meta_path):
+    sys.meta_path.append(_OldPathFinder())

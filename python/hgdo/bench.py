@@ -193,7 +193,7 @@ def build_host(source: pathlib.Path, build: pathlib.Path) -> None:
 
 
 def host_c(build: pathlib.Path, variants: Sequence[str], samples: int) -> dict:
-    from hgdo.params import MIXERS, OBSERVERS
+    from hgdo.controller.params import MIXERS, OBSERVERS
     results: dict = {}
     for name in variants:
         p = _params(VARIANTS[name])
@@ -215,7 +215,7 @@ def host_c(build: pathlib.Path, variants: Sequence[str], samples: int) -> dict:
 def host_python(meas: np.ndarray, sps: np.ndarray, calls: int) -> dict:
     """ns per cffi call of hgdo_step, per Controller.step, and run_batch ticks per second."""
     import hgdo
-    from hgdo.core import ffi, lib, params_to_c
+    from hgdo.controller.core import ffi, lib, params_to_c
     ctrl_c = ffi.new("hgdo_controller_t *")
     lib.hgdo_init(ctrl_c, params_to_c(_params({})))
     m = ffi.new("hgdo_measurement_t *")
@@ -335,7 +335,7 @@ def summarise(run, kinds: np.ndarray) -> dict:
 
 
 def _core_params(name: str = "hgdo") -> bytes:
-    from hgdo.core import ffi, params_to_c
+    from hgdo.controller.core import ffi, params_to_c
     return bytes(ffi.buffer(params_to_c(_params(VARIANTS[name]))))
 
 
@@ -353,7 +353,7 @@ def run_flown(emulate, image, meas: np.ndarray, sps: np.ndarray, n: int):
 
 def run_core(emulate, image, meas: np.ndarray, sps: np.ndarray, n: int, variant: str = "hgdo"):
     """hgdo_step alone over n ticks: (emu, run, kinds)."""
-    from hgdo.core import OUTPUT_DTYPE
+    from hgdo.controller.core import OUTPUT_DTYPE
     emu = emulate.Unicorn(image, CORE_ENTRY)
     r = emu.run(_core_params(variant), meas[:n].tobytes(), sps[:n].tobytes(), n,
                 out_size=OUTPUT_DTYPE.itemsize)

@@ -30,7 +30,7 @@ from typing import Callable, Optional, Sequence, Union
 import numpy as np
 
 from . import firmware
-from .core import Setpoint
+from .controller.core import Setpoint
 from .plant import PlantParams, SensorModel, _wrench_coeffs, quat_from_eta
 from .sim import Flight, SensorNoise
 

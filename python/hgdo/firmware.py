@@ -17,8 +17,8 @@ from typing import Optional
 
 import numpy as np
 
-from .core import MEASUREMENT_DTYPE, OUTPUT_DTYPE, SETPOINT_DTYPE, Setpoint
-from .params import HgdoError, ParamError, PRESETS
+from .controller.core import MEASUREMENT_DTYPE, OUTPUT_DTYPE, SETPOINT_DTYPE, Setpoint
+from .controller.params import HgdoError, ParamError, PRESETS
 
 try:
     from ._hgdo_fw_cffi import ffi, lib

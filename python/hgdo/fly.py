@@ -50,7 +50,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .crtp_planner import PP_SIZE, hermite7, poly_eval
-from .params import OBSERVERS, PRESETS
+from .controller.params import OBSERVERS, PRESETS
 
 PROG = "hgdo-fly"
 EXIT_OK, EXIT_FLIGHT_ERROR, EXIT_NOT_FLOWN, EXIT_LINK_LOST, EXIT_INTERRUPTED = 0, 1, 2, 3, 130

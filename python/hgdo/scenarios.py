@@ -27,7 +27,7 @@ import numpy as np
 from . import fastsim
 from .dryden import Dryden
 from .fastsim import DT, Fan, FastFlight, GroundEffect, Track
-from .params import OBSERVERS
+from .controller.params import OBSERVERS
 from .plant import PlantParams, SensorModel
 from .sim import SensorNoise
 

@@ -25,8 +25,8 @@ from typing import Callable, Dict, Optional, Sequence
 
 import numpy as np
 
-from .core import Controller, Measurement, Setpoint
-from .params import ParamError, Params
+from .controller.core import Controller, Measurement, Setpoint
+from .controller.params import ParamError, Params
 from .plant import Plant, PlantParams, Sensing
 
 TWO_PI = 2.0 * math.pi
@@ -150,7 +150,7 @@ class CoreDriver:
 
     def core_inputs(self):
         """The measurement and setpoint structs the core saw on the last tick (bytes)."""
-        from .core import ffi
+        from .controller.core import ffi
         return bytes(ffi.buffer(self.ctrl._meas)), bytes(ffi.buffer(self.ctrl._sp))
 
 
@@ -239,7 +239,7 @@ def fly(params: Optional[Params],
     rec["thrust"] = np.zeros(n)
     rec["setpoint_yaw"] = np.zeros(n)
     rec["status"] = np.zeros(n, dtype=np.int32)
-    from .core import MEASUREMENT_DTYPE, SETPOINT_DTYPE  # local: keeps the module light
+    from .controller.core import MEASUREMENT_DTYPE, SETPOINT_DTYPE  # local: keeps the module light
     meas_log = np.zeros(n, dtype=MEASUREMENT_DTYPE) if record_inputs else None
     sp_log = np.zeros(n, dtype=SETPOINT_DTYPE) if record_inputs else None
 

@@ -16,29 +16,15 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .params import PRESETS, HgdoError, ParamError, Params
+from .params import (PRESETS, HgdoError, ParamError, Params, params_from_c,  # noqa: F401
+                     params_to_c, preset_params, validate)
 
-try:
-    from ._hgdo_cffi import ffi, lib
-except ImportError as exc:  # pragma: no cover - depends on the installation
-    raise ImportError(
-        "hgdo's C extension (hgdo._hgdo_cffi) is not built: install the package with "
-        "`pip install .` (or `pip install -e .`) from the repository root"
-    ) from exc
+from .clib import STATUS_TEXT, ffi, lib
 
 MODE_OFF = lib.HGDO_MODE_OFF
 MODE_POSITION = lib.HGDO_MODE_POSITION
 MODE_ATTITUDE = lib.HGDO_MODE_ATTITUDE
 MODES = {"off": MODE_OFF, "position": MODE_POSITION, "attitude": MODE_ATTITUDE}
-
-STATUS_TEXT = {
-    lib.HGDO_OK: "ok",
-    lib.HGDO_ERR_NULL: "NULL pointer",
-    lib.HGDO_ERR_PARAM: "invalid parameter",
-    lib.HGDO_ERR_INPUT: "non-finite or out-of-range input (last valid output held, then cut)",
-    lib.HGDO_ERR_OUTPUT: "non-finite output (held, then cut)",
-    lib.HGDO_ERR_DT: "dt <= 0",
-}
 
 FLAGS = {name[len("HGDO_FLAG_"):].lower(): getattr(lib, name)
          for name in dir(lib) if name.startswith("HGDO_FLAG_")}
@@ -119,59 +105,6 @@ def check_layout(library_sizes: Optional[dict] = None,
 
 
 check_layout()
-
-
-# ---- parameters ----------------------------------------------------------------------------
-
-def params_to_c(params: Params):
-    """A new ``hgdo_params_t`` filled from ``params`` (types and shapes checked)."""
-    if not isinstance(params, Params):
-        raise TypeError(f"expected hgdo.Params, got {type(params).__name__}")
-    c_params = ffi.new("hgdo_params_t *")
-    for name, value in params.coded().items():
-        try:
-            if isinstance(value, tuple):
-                getattr(c_params, name)[0:3] = list(value)
-            else:
-                setattr(c_params, name, value)
-        except OverflowError:
-            raise ParamError(name, f"value {value!r} does not fit the C field") from None
-    return c_params
-
-
-def params_from_c(c_params) -> Params:
-    def shortest(x):
-        # the shortest decimal that rounds to the same float32 (0.028, not 0.0280000008...)
-        return float(str(np.float32(x))) if isinstance(x, float) else x
-
-    values = {}
-    for name, fld in ffi.typeof("hgdo_params_t").fields:
-        value = getattr(c_params, name)
-        if fld.type.kind == "array":
-            values[name] = tuple(shortest(float(v)) for v in value)
-        else:
-            values[name] = shortest(value)
-    return Params.from_coded(values)
-
-
-def preset_params(name: str) -> Params:
-    if name not in PRESETS:
-        raise ParamError("preset", f"unknown preset {name!r} (one of {sorted(PRESETS)})")
-    c_params = ffi.new("hgdo_params_t *")
-    status = lib.hgdo_params_preset(c_params, PRESETS[name])
-    if status != lib.HGDO_OK:  # pragma: no cover - PRESETS mirrors the C enum
-        raise HgdoError(f"hgdo_params_preset({name!r}) failed: {STATUS_TEXT.get(status)}")
-    return params_from_c(c_params)
-
-
-def validate(params: Params) -> None:
-    """Raise ParamError (naming the field) unless the C core accepts ``params``."""
-    c_params = params_to_c(params)
-    message = ffi.new("char[]", 160)
-    if lib.hgdo_params_check(c_params, message, 160) != lib.HGDO_OK:
-        text = ffi.string(message).decode()
-        name, _, reason = text.partition(": ")
-        raise ParamError(name, reason or text)
 
 
 # ---- inputs --------------------------------------------------------------------------------

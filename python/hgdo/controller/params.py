@@ -11,6 +11,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Tuple
 
+import numpy as np
+
+from .clib import STATUS_TEXT, ffi, lib
+
 Vec3 = Tuple[float, float, float]
 
 OBSERVERS = {"off": 0, "hgdo": 1, "ude": 2, "ude_paper": 3, "eso": 4}
@@ -121,9 +125,7 @@ class Params:
     @staticmethod
     def preset(name: str = "crazyflie") -> "Params":
         """The named preset: ``"paper"`` (Table 1, signs resolved) or ``"crazyflie"``."""
-        from . import core  # the numbers live in the C core
-
-        return core.preset_params(name)
+        return preset_params(name)  # the numbers live in the C core
 
     def replace(self, **changes) -> "Params":
         """A copy with some fields changed; unknown names raise ParamError."""
@@ -194,3 +196,56 @@ def is_finite_number(x) -> bool:
         return math.isfinite(float(x))
     except (TypeError, ValueError):
         return False
+
+
+# ---- the C struct (hgdo_params_t) ----------------------------------------------------------------------------
+
+def params_to_c(params: Params):
+    """A new ``hgdo_params_t`` filled from ``params`` (types and shapes checked)."""
+    if not isinstance(params, Params):
+        raise TypeError(f"expected hgdo.Params, got {type(params).__name__}")
+    c_params = ffi.new("hgdo_params_t *")
+    for name, value in params.coded().items():
+        try:
+            if isinstance(value, tuple):
+                getattr(c_params, name)[0:3] = list(value)
+            else:
+                setattr(c_params, name, value)
+        except OverflowError:
+            raise ParamError(name, f"value {value!r} does not fit the C field") from None
+    return c_params
+
+
+def params_from_c(c_params) -> Params:
+    def shortest(x):
+        # the shortest decimal that rounds to the same float32 (0.028, not 0.0280000008...)
+        return float(str(np.float32(x))) if isinstance(x, float) else x
+
+    values = {}
+    for name, fld in ffi.typeof("hgdo_params_t").fields:
+        value = getattr(c_params, name)
+        if fld.type.kind == "array":
+            values[name] = tuple(shortest(float(v)) for v in value)
+        else:
+            values[name] = shortest(value)
+    return Params.from_coded(values)
+
+
+def preset_params(name: str) -> Params:
+    if name not in PRESETS:
+        raise ParamError("preset", f"unknown preset {name!r} (one of {sorted(PRESETS)})")
+    c_params = ffi.new("hgdo_params_t *")
+    status = lib.hgdo_params_preset(c_params, PRESETS[name])
+    if status != lib.HGDO_OK:  # pragma: no cover - PRESETS mirrors the C enum
+        raise HgdoError(f"hgdo_params_preset({name!r}) failed: {STATUS_TEXT.get(status)}")
+    return params_from_c(c_params)
+
+
+def validate(params: Params) -> None:
+    """Raise ParamError (naming the field) unless the C core accepts ``params``."""
+    c_params = params_to_c(params)
+    message = ffi.new("char[]", 160)
+    if lib.hgdo_params_check(c_params, message, 160) != lib.HGDO_OK:
+        text = ffi.string(message).decode()
+        name, _, reason = text.partition(": ")
+        raise ParamError(name, reason or text)

@@ -12,7 +12,7 @@ import re
 
 from cffi import FFI
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 CORE_HEADER = ROOT / "csrc" / "hgdo.h"
 CORE_SOURCES = ["csrc/hgdo_controller.c", "csrc/hgdo_observer.c", "csrc/hgdo_smc.c",
                 "csrc/hgdo_mixer.c"]

@@ -18,7 +18,7 @@ def run(capsys, *argv):
 def test_console_script_is_installed_for_main():
     eps = importlib.metadata.entry_points(group="console_scripts")
     script = next(e for e in eps if e.name == "hgdo-sim")
-    assert script.value == "hgdo.sim:main"
+    assert script.value == "hgdo.cli.sim:main"
 
 
 def test_default_run_prints_the_table_and_writes_the_figure(capsys, tmp_path):

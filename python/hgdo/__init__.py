@@ -34,6 +34,10 @@ __all__ = [
 OLD_PATHS = {
     "core": "controller.core", "params": "controller.params",
     "reference": "controller.reference",
+    "plant": "simulation.plant", "sim": "cli.sim", "fastsim": "simulation.fastsim",
+    "scenarios": "simulation.scenarios", "dryden": "simulation.dryden",
+    "paper": "simulation.paper", "montecarlo": "simulation.montecarlo",
+    "firmware": "crazyflie.firmware",
 }
 
 
@@ -52,6 +56,12 @@ class _OldPathFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
 
     def exec_module(self, module):
         pass
+
+    def get_code(self, fullname):
+        # ``python -m hgdo.sim``: run the module that lives at the new path as __main__
+        target = f"{__name__}.{OLD_PATHS[fullname.partition('.')[2]]}"
+        return compile(f"import runpy\nrunpy.run_module({target!r}, run_name='__main__', "
+                       "alter_sys=True)\n", f"<{fullname}: {target}>", "exec")
 
 
 if not any(isinstance(f, _OldPathFinder) for f in sys.meta_path):

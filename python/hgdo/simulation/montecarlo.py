@@ -529,7 +529,7 @@ def main(argv: Optional[Sequence[str]] = None, stream=None) -> int:
     except RuntimeError as exc:
         ap.error(str(exc))
     try:
-        from .controller.params import ParamError
+        from ..controller.params import ParamError
         try:
             res = run(scn, args.flights, args.seed, args.duration, ex, args.batch, writes,
                       seeds=args.seeds, progress=True)

@@ -137,7 +137,7 @@ def summarise(scn: sc.Scenario, ctrl: sc.ControllerSpec, f, seed: int,
     head = {"t": f.t[:2000], "dhat1": f.dhat1[:2000].astype(np.float32),
             "d1_true": f.d1_true[:2000].astype(np.float32)}
     if scn.name == "mismatch":
-        from .controller.params import Params
+        from ..controller.params import Params
         series["d1_lumped"] = _lumped_d1(f, Params.preset(scn.preset).mass_kg)[9::10] \
             .astype(np.float32)
     return FlightSummary(

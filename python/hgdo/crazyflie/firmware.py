@@ -17,11 +17,11 @@ from typing import Optional
 
 import numpy as np
 
-from .controller.core import MEASUREMENT_DTYPE, OUTPUT_DTYPE, SETPOINT_DTYPE, Setpoint
-from .controller.params import HgdoError, ParamError, PRESETS
+from ..controller.core import MEASUREMENT_DTYPE, OUTPUT_DTYPE, SETPOINT_DTYPE, Setpoint
+from ..controller.params import HgdoError, ParamError, PRESETS
 
 try:
-    from ._hgdo_fw_cffi import ffi, lib
+    from .._hgdo_fw_cffi import ffi, lib
 except ImportError as exc:  # pragma: no cover - depends on the installation
     raise ImportError("hgdo's firmware-adapter extension (hgdo._hgdo_fw_cffi) is not built: "
                       "install the package with `pip install .`") from exc

@@ -27,9 +27,9 @@ import numpy as np
 from . import fastsim
 from .dryden import Dryden
 from .fastsim import DT, Fan, FastFlight, GroundEffect, Track
-from .controller.params import OBSERVERS
+from ..controller.params import OBSERVERS
 from .plant import PlantParams, SensorModel
-from .sim import SensorNoise
+from .closed_loop import SensorNoise
 
 TWO_PI = 2.0 * math.pi
 

@@ -29,10 +29,10 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from . import firmware
-from .controller.core import Setpoint
+from ..crazyflie import firmware
+from ..controller.core import Setpoint
 from .plant import PlantParams, SensorModel, _wrench_coeffs, quat_from_eta
-from .sim import Flight, SensorNoise
+from .closed_loop import Flight, SensorNoise
 
 ffi, lib = firmware.ffi, firmware.lib
 

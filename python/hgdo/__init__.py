@@ -37,7 +37,9 @@ OLD_PATHS = {
     "plant": "simulation.plant", "sim": "cli.sim", "fastsim": "simulation.fastsim",
     "scenarios": "simulation.scenarios", "dryden": "simulation.dryden",
     "paper": "simulation.paper", "montecarlo": "simulation.montecarlo",
-    "firmware": "crazyflie.firmware",
+    "firmware": "crazyflie.firmware", "crazyflie_link": "crazyflie.link",
+    "crtp_toc": "crazyflie.crtp_toc", "crtp_planner": "crazyflie.crtp_planner",
+    "fly": "crazyflie.fly", "sitl": "crazyflie.sitl",
 }
 
 

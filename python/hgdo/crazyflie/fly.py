@@ -50,7 +50,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .crtp_planner import PP_SIZE, hermite7, poly_eval
-from .controller.params import OBSERVERS, PRESETS
+from ..controller.params import OBSERVERS, PRESETS
 
 PROG = "hgdo-fly"
 EXIT_OK, EXIT_FLIGHT_ERROR, EXIT_NOT_FLOWN, EXIT_LINK_LOST, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -345,7 +345,7 @@ def check_writes(link, writes: Sequence[Tuple[str, object]]) -> List[Tuple[str, 
     its type, and the whole sequence, started from the vehicle's current hgdo values, accepted
     by the adapter and the core's own parameter check (hgdo_params_check) run here on the host
     build of the same adapter. Returns the writes as typed values; raises ParamError."""
-    from .crazyflie_link import ParamError, check_value
+    from .link import ParamError, check_value
     typed = []
     for name, value in writes:
         info = link.param_info(name)                 # ParamError if not in the table
@@ -364,7 +364,7 @@ def host_check(current: Dict[str, str], writes: Sequence[Tuple[str, object]]) ->
     ``current`` values, one controller step after each as on the vehicle; the first write the
     adapter rejects (hgdo.nRejPar counts up, or the value does not stay) raises ParamError."""
     from . import firmware
-    from .crazyflie_link import ParamError, same_value
+    from .link import ParamError, same_value
     fc = firmware.FirmwareController(preset=None)
     tick = [1]
 
@@ -419,7 +419,7 @@ def format_param(name: str, value: str) -> str:
 def write_and_verify(link, name: str, value, settle_s: float = 0.01) -> str:
     """Write one parameter, wait for the echo, give the controller a step to apply (or reject)
     it, read it back and compare (float32 rounding for floats). Returns the value read."""
-    from .crazyflie_link import ParamError, same_value
+    from .link import ParamError, same_value
     info = link.param_info(name)
     link.write_param(name, value)
     time.sleep(settle_s)
@@ -435,7 +435,7 @@ def write_and_verify(link, name: str, value, settle_s: float = 0.01) -> str:
 
 def check_firmware(link) -> None:
     """The firmware must carry our controller: its param and log groups in the TOCs."""
-    from .crazyflie_link import LinkError
+    from .link import LinkError
     missing = [what for what, groups in (("parameter", link.param_groups()),
                                          ("log", link.log_groups())) if "hgdo" not in groups]
     if missing:
@@ -520,7 +520,7 @@ class Recorder:
 def flight_from_rows(rows: Sequence[dict], t0_ms: int, t1_ms: int):
     """The logged window [t0, t1] as an ``hgdo.sim.Flight`` (what the vehicle does not log:
     motor commands, true disturbances, the attitude command, body rates: NaN or zero)."""
-    from .sim import Flight
+    from ..simulation.closed_loop import Flight
     sel = [r for r in rows if t0_ms <= r["t_ms"] <= t1_ms]
     if len(sel) < 2:
         return None
@@ -592,7 +592,7 @@ class Flyer:
 
     # ---- monitor: link silence, tracking error, the emergency-stop watchdog -------------------
     def _monitor(self) -> None:
-        from .crazyflie_link import LinkError
+        from .link import LinkError
         far_since = None
         k = 0
         while not self.stop_monitor.wait(0.05):
@@ -622,7 +622,7 @@ class Flyer:
     def wait(self, seconds: float) -> None:
         """Sleep, but raise at once if the link is lost or (except while landing) the monitor
         aborts."""
-        from .crazyflie_link import LinkLost
+        from .link import LinkLost
         end = time.monotonic() + seconds
         while True:
             if self.link.lost.is_set():
@@ -662,7 +662,7 @@ class Flyer:
 
     # ---- phases ------------------------------------------------------------------------------
     def preflight(self) -> None:
-        from .crazyflie_link import BIT_CRASHED, BIT_LOCKED, BIT_TUMBLED, LinkError
+        from .link import BIT_CRASHED, BIT_LOCKED, BIT_TUMBLED, LinkError
         if not self.wait_until(lambda: len(self.rec.rows) >= 5, 2.0):
             raise LinkError("no log data arrived within 2 s of starting the log blocks")
         vbat = float(self.rec.value("pm.vbat"))
@@ -686,7 +686,7 @@ class Flyer:
     def wait_for_estimator(self) -> None:
         """cflib's examples' test: the Kalman filter's position variances, sampled every
         100 ms, each vary by less than 0.001 over the last 10 samples."""
-        from .crazyflie_link import LinkError
+        from .link import LinkError
         names = [f"kalman.var{a}" for a in ("PX", "PY", "PZ")]
         if not all(n in self.link.log_names("kalman") for n in names):
             say("no kalman variances in this firmware's log table: waiting 2 s instead")
@@ -717,7 +717,7 @@ class Flyer:
         say(f"position estimate settled in {time.monotonic() - t0:.1f} s")
 
     def arm(self) -> None:
-        from .crazyflie_link import BIT_CAN_FLY, LinkError
+        from .link import BIT_CAN_FLY, LinkError
         if self.use_watchdog:
             self.watchdog_on.set()
         self.armed = True
@@ -880,7 +880,7 @@ class Flyer:
     def _wait_not_flying(self) -> None:
         """The supervisor calls the vehicle flying for 2 s after the motors stop; closing the
         link before that would leave it to the commander watchdog."""
-        from .crazyflie_link import BIT_FLYING
+        from .link import BIT_FLYING
         self.wait_until(lambda: not ((self.link.supervisor_bits() or 0) >> BIT_FLYING & 1),
                         4.0)
 
@@ -928,7 +928,7 @@ class Flyer:
         return predicate()
 
     def _stream_stop_until_landed(self) -> None:
-        from .crazyflie_link import BIT_FLYING
+        from .link import BIT_FLYING
         end = time.monotonic() + 4.0
         while time.monotonic() < end:
             self.link.send_stop()
@@ -940,7 +940,7 @@ class Flyer:
 
     # ---- the whole flight, safe on every path -------------------------------------------------
     def run(self) -> int:
-        from .crazyflie_link import LinkError, LinkLost
+        from .link import LinkError, LinkLost
         self.monitor.start()
         code = EXIT_OK
         try:
@@ -972,7 +972,7 @@ class Flyer:
         return code
 
     def _safe_end(self, code: int) -> int:
-        from .crazyflie_link import LinkLost
+        from .link import LinkLost
         if not self.in_flight.is_set():
             self.stop_motors()
             say("motors off (not flying)")
@@ -1052,7 +1052,7 @@ def _ramp(start, end, duration_s: float):
 # ---- post-processing ------------------------------------------------------------------------
 
 def report(rows, window, scenario: str, uri: str, out: pathlib.Path, plot: bool) -> None:
-    from . import sim
+    from ..simulation import default_run as sim
     if window is None or window[0] is None:
         say("no complete scenario window in the logs: no RMS table")
         return
@@ -1100,7 +1100,7 @@ def log_summary(rec: Recorder) -> str:
 # ---- command line ---------------------------------------------------------------------------
 
 def _common_link_args(ap: argparse.ArgumentParser) -> None:
-    from .crazyflie_link import default_uri
+    from .link import default_uri
     ap.add_argument("--uri", default=None,
                     help=f"Crazyflie URI (default $CFLIB_URI, else {default_uri()}); "
                          "udp://127.0.0.1:PORT for hgdo-sitl")
@@ -1177,7 +1177,7 @@ def build_fly_parser() -> argparse.ArgumentParser:
 
 
 def _connect(args):
-    from .crazyflie_link import CrazyflieLink, quiet_cflib_logging
+    from .link import CrazyflieLink, quiet_cflib_logging
     quiet_cflib_logging()
     link = CrazyflieLink(args.uri, args.cache or None)
     say(f"connecting to {link.uri} (timeout {args.connect_timeout:g} s)")
@@ -1219,14 +1219,14 @@ def _validate_fly_args(ap, args) -> None:
             ap.error(f"the {what} reaches {speed:.2f} m/s, above the room limit --max-speed "
                      f"{args.max_speed:g} m/s (slower: a longer --period or --takeoff-time/"
                      "--land-time, or raise --max-speed explicitly)")
-    from .sim import check_out_folder
+    from ..cli.common import check_out_folder
     check_out_folder(ap, args.out or pathlib.Path("results"))
 
 
 def _refuse_paper_preset(link, writes, allowed: bool) -> None:
     """The paper preset is unstable at the motor lags of a real Crazyflie (65 ms and more):
     it flies on a vehicle only with --allow-paper-preset."""
-    from .crazyflie_link import LinkError
+    from .link import LinkError
     chosen = dict(writes).get("hgdo.preset")
     if chosen is None:
         chosen = int(float(link.read_param("hgdo.preset")))
@@ -1247,7 +1247,7 @@ def fly_main(argv: Sequence[str]) -> int:
         return EXIT_NOT_FLOWN
     out = args.out or pathlib.Path("results") / datetime.datetime.now().strftime(
         "fly-%Y%m%d-%H%M%S")
-    from .crazyflie_link import LinkError, LinkLost, ParamError
+    from .link import LinkError, LinkLost, ParamError
     link = None
     rec = None
     flyer = None
@@ -1360,7 +1360,7 @@ def params_main(argv: Sequence[str]) -> int:
         if not writes:
             ap.error("nothing to set: give NAME=VALUE, --preset or --file")
     link = None
-    from .crazyflie_link import LinkError
+    from .link import LinkError
     try:
         link = _connect(args)
         check_firmware(link)
@@ -1430,7 +1430,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # jobs (Python then keeps it ignored)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        from . import crazyflie_link  # noqa: F401  (a clear message if cflib is missing)
+        from . import link  # noqa: F401  (a clear message if cflib is missing)
     except ImportError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_NOT_FLOWN

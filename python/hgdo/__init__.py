@@ -20,13 +20,14 @@ from .controller.params import HgdoError, ParamError, Params
 from .controller.core import (FLAGS, MEASUREMENT_DTYPE, MODES, OUTPUT_DTYPE, SETPOINT_DTYPE,
                               Controller, InputError, Measurement, Setpoint, measurement_array,
                               setpoint_array, validate)
+from .controller.arrays import ControllerArray, bind_step, step_into
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Controller", "Params", "Measurement", "Setpoint", "HgdoError", "ParamError", "InputError",
     "measurement_array", "setpoint_array", "validate", "FLAGS", "MODES", "MEASUREMENT_DTYPE",
-    "SETPOINT_DTYPE", "OUTPUT_DTYPE",
+    "SETPOINT_DTYPE", "OUTPUT_DTYPE", "ControllerArray", "bind_step", "step_into",
 ]
 
 # old flat path -> where the module lives now (hgdo.sim is the hgdo-sim command, which also

@@ -252,9 +252,41 @@ def host_python(meas: np.ndarray, sps: np.ndarray, calls: int) -> dict:
         for tick in range(1, n + 1):
             ctrl.step(mm, sp, tick)
 
+    def wrapped_no_copy(n: int) -> None:
+        for tick in range(1, n + 1):
+            ctrl.step(mm, sp, tick, copy=False)
+
+    # the array steps (hgdo.controller.arrays): preallocated numpy records, no conversion
+    m_rec, s_rec = meas[100:101].copy(), sps[100:101].copy()
+    o_rec = np.zeros(1, dtype=hgdo.OUTPUT_DTYPE)
+    bound = hgdo.bind_step(hgdo.Controller(_params({})), m_rec, s_rec, o_rec)
+    into_ctrl = hgdo.Controller(_params({}))
+
+    def bound_step(n: int) -> None:
+        for tick in range(1, n + 1):
+            bound(tick)
+
+    def step_into(n: int) -> None:
+        for tick in range(1, n + 1):
+            hgdo.step_into(into_ctrl, m_rec, s_rec, tick, o_rec)
+
+    vehicles = 1000
+    fleet = hgdo.ControllerArray(_params({}), vehicles)
+    fleet_meas = np.repeat(meas[100:101], vehicles)
+    fleet_sps = np.repeat(sps[100:101], vehicles)
+    fleet_out = fleet.outputs()
+
+    def many(n: int) -> None:
+        for tick in range(1, n + 1):
+            fleet.step(fleet_meas, fleet_sps, tick, fleet_out)
+
     raw_ns = best_of(raw, calls)
     loop_ns = best_of(loop_only, calls)
     wrapped_ns = best_of(wrapped, max(calls // 10, 1000))
+    no_copy_ns = best_of(wrapped_no_copy, max(calls // 10, 1000))
+    bound_ns = best_of(bound_step, calls)
+    into_ns = best_of(step_into, max(calls // 10, 1000))
+    many_ns = best_of(many, max(calls // 1000, 20)) / vehicles
     batch = hgdo.Controller(_params({}))
     reps = 5
     best = float("inf")
@@ -264,7 +296,9 @@ def host_python(meas: np.ndarray, sps: np.ndarray, calls: int) -> dict:
         batch.run_batch(meas, sps, first_tick=1)
         best = min(best, (time.perf_counter_ns() - t0) * 1e-9)
     return {"cffi_call_ns": raw_ns, "python_loop_ns": loop_ns,
-            "controller_step_ns": wrapped_ns, "batch_ticks": len(meas),
+            "controller_step_ns": wrapped_ns, "controller_step_no_copy_ns": no_copy_ns,
+            "bound_step_ns": bound_ns, "step_into_ns": into_ns, "many_vehicles": vehicles,
+            "many_ns_per_vehicle_tick": many_ns, "batch_ticks": len(meas),
             "batch_ticks_per_s": len(meas) / best, "batch_ns_per_tick": best * 1e9 / len(meas)}
 
 
@@ -583,6 +617,14 @@ def format_report(report: dict) -> str:
                       ["one cffi call of hgdo_step (ticks 1..n)", f"{py['cffi_call_ns']:.0f} ns"],
                       ["  of which the Python for-loop", f"{py['python_loop_ns']:.0f} ns"],
                       ["one Controller.step (wrapper, copies)", f"{py['controller_step_ns']:.0f} ns"],
+                      ["python step cost: Controller.step(copy=False)",
+                       f"{py['controller_step_no_copy_ns']:.0f} ns"],
+                      ["python step cost: arrays, bind_step (preallocated records)",
+                       f"{py['bound_step_ns']:.0f} ns"],
+                      ["python step cost: arrays, step_into (records per call)",
+                       f"{py['step_into_ns']:.0f} ns"],
+                      [f"python step cost: ControllerArray, {py['many_vehicles']}-vehicle "
+                       "batch, per vehicle-tick", f"{py['many_ns_per_vehicle_tick']:.0f} ns"],
                       [f"Controller.run_batch, {py['batch_ticks']} ticks",
                        f"{py['batch_ticks_per_s'] / 1e6:.2f} M ticks/s "
                        f"({py['batch_ns_per_tick']:.0f} ns/tick)"]]), ""]

@@ -42,15 +42,19 @@ def marked_block(path: pathlib.Path, tag: str) -> str:
     return re.sub(r"//[^\n]*", "", block)
 
 
+# The bindings' own C: many controllers in one call (a pure addition next to the core)
+MANY_HEADER = pathlib.Path(__file__).resolve().parent / "hgdo_many.h"
+MANY_SOURCES = ["python/hgdo/controller/hgdo_many.c"]
+
 ffibuilder = FFI()
-ffibuilder.cdef(marked_block(CORE_HEADER, "HGDO_CDEF"))
+ffibuilder.cdef(marked_block(CORE_HEADER, "HGDO_CDEF") + marked_block(MANY_HEADER, "HGDO_MANY_CDEF"))
 ffibuilder.set_source(
     "hgdo._hgdo_cffi",
-    '#include "hgdo.h"',
+    '#include "hgdo.h"\n#include "hgdo_many.h"',
     # relative to the project root, where setuptools runs this script (it rejects absolute
     # source paths in a wheel build)
-    sources=CORE_SOURCES,
-    include_dirs=["csrc"],
+    sources=CORE_SOURCES + MANY_SOURCES,
+    include_dirs=["csrc", "python/hgdo/controller"],
     extra_compile_args=COMPILE_ARGS,
     libraries=["m"],
 )

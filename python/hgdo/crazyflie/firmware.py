@@ -208,17 +208,49 @@ def quaternion_from_eta(eta) -> tuple:
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
-def fill_state(state, sensors, position, velocity, eta, gyro,
-               acceleration=(0.0, 0.0, 0.0)) -> None:
+def eta_from_quaternion(quaternion) -> tuple:
+    """ZYX Euler angles (roll, pitch, yaw) [rad] of a body-to-world quaternion given in the
+    firmware's order (x, y, z, w), normalised first (the adapter's euler_from_quaternion)."""
+    x, y, z, w = (float(v) for v in quaternion)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (math.isfinite(norm) and norm > 0.0):
+        return (math.nan, math.nan, math.nan)     # the adapter rejects the quaternion
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    sin_pitch = min(1.0, max(-1.0, 2.0 * (w * y - z * x)))
+    return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+            math.asin(sin_pitch),
+            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def fill_state(state, sensors, position, velocity, eta=None, gyro=None,
+               acceleration=(0.0, 0.0, 0.0), quaternion=None) -> None:
     """Write a (measured) vehicle state into ``state_t``/``sensorData_t`` in the firmware's
     units: attitude in degrees with the legacy pitch sign (+ = nose up) and as a quaternion
     stored x, y, z, w; gyro in deg/s (body); accelerations in g (state: world, gravity
-    removed; sensors: body, specific force)."""
+    removed; sensors: body, specific force).
+
+    The attitude is either ``eta`` (roll, pitch, yaw) [rad, ZYX] or ``quaternion`` (x, y, z,
+    w: the firmware's order; body to world), never both. A quaternion is stored as given (the
+    adapter reads it and rejects one that is non-finite or whose norm is off by more than
+    1 %); the Euler fields are derived from it."""
+    if (eta is None) == (quaternion is None):
+        raise ValueError("fill_state: give the attitude as eta (roll, pitch, yaw) or as "
+                         "quaternion (x, y, z, w), exactly one of them")
+    if gyro is None:
+        raise TypeError("fill_state: gyro (body rates, rad/s) is required")
+    if quaternion is not None:
+        if np.shape(quaternion) != (4,):
+            raise ValueError(f"fill_state: quaternion must be 4 numbers (x, y, z, w), got "
+                             f"shape {np.shape(quaternion)}")
+        eta = eta_from_quaternion(quaternion)
     phi, theta, psi = (float(v) for v in eta)
     state.attitude.roll = math.degrees(phi)
     state.attitude.pitch = -math.degrees(theta)
     state.attitude.yaw = math.degrees(psi)
-    qw, qx, qy, qz = quaternion_from_eta((phi, theta, psi))
+    if quaternion is None:
+        qw, qx, qy, qz = quaternion_from_eta((phi, theta, psi))
+    else:
+        qx, qy, qz, qw = (float(v) for v in quaternion)
     q = state.attitudeQuaternion
     q.x, q.y, q.z, q.w = qx, qy, qz, qw
     state.position.x, state.position.y, state.position.z = (float(v) for v in position)

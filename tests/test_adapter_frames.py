@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hgdo import Setpoint
-from hgdo import firmware as fwm
+from hgdo.crazyflie import firmware as fwm
 
 lib = fwm.lib
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hgdo import Setpoint
-from hgdo import firmware as fwm
+from hgdo.crazyflie import firmware as fwm
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hgdo import Params, Setpoint
-from hgdo import firmware as fwm
+from hgdo.crazyflie import firmware as fwm
 
 lib, ffi = fwm.lib, fwm.ffi
 
@@ -241,7 +241,7 @@ def test_airframe_constants_are_the_firmware_macros_and_read_only(fw):
 
 DEFAULTS_SCRIPT = r"""
 import json
-from hgdo import firmware as fwm
+from hgdo.crazyflie import firmware as fwm
 fw = fwm.FirmwareController.__new__(fwm.FirmwareController)
 fw._params = fwm._table(fwm.lib.hgdo_host_param_table_hgdo(), "hgdo")
 print(json.dumps({n: fw.get_param(n) for n in fw._params}))
@@ -273,7 +273,7 @@ def test_defaults_as_cflib_reads_them_are_the_preset_values():
 
 BOOT_SCRIPT = r"""
 import json, sys
-from hgdo import firmware as fwm
+from hgdo.crazyflie import firmware as fwm
 fw = fwm.FirmwareController.__new__(fwm.FirmwareController)
 fw._params = fwm._table(fwm.lib.hgdo_host_param_table_hgdo(), "hgdo")
 fw._logs = fwm._table(fwm.lib.hgdo_host_log_table_hgdo(), "hgdo")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import hgdo
-from hgdo import core
+from hgdo.controller import core
 
 
 def test_layout_matches_the_compiled_core():

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from hgdo import scenarios as sc
+from hgdo.simulation import scenarios as sc
 from hgdo import sim
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hgdo import Params, sim
-from hgdo.plant import PlantParams
+from hgdo.simulation.plant import PlantParams
 
 PLANT = PlantParams.paper()
 PAPER = Params.preset("paper")

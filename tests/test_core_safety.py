@@ -10,8 +10,8 @@ import pytest
 
 import hgdo
 from hgdo import Controller, Measurement, Params, Setpoint, sim
-from hgdo.params import ParamError
-from hgdo.plant import PlantParams
+from hgdo.controller.params import ParamError
+from hgdo.simulation.plant import PlantParams
 
 HOVER = Setpoint.hover((0.0, 0.0, 0.5))
 

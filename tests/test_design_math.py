@@ -21,8 +21,8 @@ import math
 import numpy as np
 import pytest
 
-from hgdo import reference
-from hgdo.core import ffi, lib
+from hgdo.controller import reference
+from hgdo.controller.core import ffi, lib
 
 # (eps, dt): the Crazyflie preset's loops (eps1 0.06 at 100 Hz, eps2 0.01 at 500 Hz), the
 # lockstep ESO case (0.04 at 500 Hz and at 100 Hz), and a slow pole.

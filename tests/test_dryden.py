@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from hgdo.dryden import FT, Dryden, FirstOrderChannel, SecondOrderChannel
+from hgdo.simulation.dryden import FT, Dryden, FirstOrderChannel, SecondOrderChannel
 
 
 def test_low_altitude_scales_follow_mil_f_8785c():

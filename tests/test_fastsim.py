@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hgdo import fastsim, scenarios, sim
-from hgdo.plant import Plant, PlantParams, Sensing
+from hgdo.simulation.plant import Plant, PlantParams, Sensing
 
 PLANTS = {
     "paper": PlantParams.paper(),

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hgdo import Controller, Measurement, Params, Setpoint, sim
-from hgdo import firmware as fwm
-from hgdo.plant import PlantParams
+from hgdo.crazyflie import firmware as fwm
+from hgdo.simulation.plant import PlantParams
 
 lib, ffi = fwm.lib, fwm.ffi
 

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from hgdo import sim
-from hgdo import firmware as fwm
-from hgdo.plant import PlantParams
+from hgdo.crazyflie import firmware as fwm
+from hgdo.simulation.plant import PlantParams
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BASE = os.environ.get("CRAZYFLIE_BASE", "")

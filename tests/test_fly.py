@@ -330,7 +330,7 @@ def test_refused_flights_fly_nothing_and_leave_no_results(tmp_path):
 ])
 def test_flight_requests_beyond_the_room_or_unwritable_out_are_refused(capsys, argv, message):
     # checked before anything connects (the URI is a dead port)
-    from hgdo import fly
+    from hgdo.crazyflie import fly
     with pytest.raises(SystemExit) as exc:
         fly.fly_main(["--uri", "udp://127.0.0.1:9", *argv])
     assert exc.value.code == 2
@@ -346,7 +346,7 @@ def test_flight_requests_beyond_the_room_or_unwritable_out_are_refused(capsys, a
 
 
 def test_parameter_files_parse_numbers_enums_and_report_the_line(tmp_path, capsys):
-    from hgdo.fly import load_param_file
+    from hgdo.crazyflie.fly import load_param_file
     f = tmp_path / "p.yaml"
     f.write_text("eps1: 5e-2\ndhat1Max: 1e30\nobserver: eso\npreset: crazyflie\n"
                  "stabilizer:\n  controller: 6\n")
@@ -362,7 +362,7 @@ def test_parameter_files_parse_numbers_enums_and_report_the_line(tmp_path, capsy
     with pytest.raises(ValueError, match=r"bad.json: not valid JSON"):
         load_param_file(bad_json)
     # on the command line: one line naming the file and the line, nothing connects
-    from hgdo import fly
+    from hgdo.crazyflie import fly
     assert fly.fly_main(["--uri", "udp://127.0.0.1:9", "--params", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.strip().count("\n") == 0 and "bad.yaml:2: not valid YAML" in err, err
@@ -422,8 +422,8 @@ def test_params_commands_list_set_and_store(tmp_path):
 # ---- the trajectory hgdo-fly uploads is the lemniscate (no network) ----------------------------
 
 def test_uploaded_pieces_fly_the_lemniscate_on_the_sitl_planner():
-    from hgdo.crtp_planner import Piece, Trajectory
-    from hgdo.fly import Lemniscate
+    from hgdo.crazyflie.crtp_planner import Piece, Trajectory
+    from hgdo.crazyflie.fly import Lemniscate
     lem = Lemniscate(8.0, loops=2)
     pieces, err = lem.pieces()
     assert len(pieces) <= 31 and err < 1e-4

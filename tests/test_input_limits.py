@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 
 from hgdo import Controller, Measurement, Params, Setpoint
-from hgdo import firmware as fwm
-from hgdo import reference
-from hgdo.core import MEASUREMENT_DTYPE, SETPOINT_DTYPE, ffi, lib
+from hgdo.crazyflie import firmware as fwm
+from hgdo.controller import reference
+from hgdo.controller.core import MEASUREMENT_DTYPE, SETPOINT_DTYPE, ffi, lib
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DEFINE = re.compile(r"^#define\s+(HGDO_LIMIT_\w+)\s+([0-9.eE+-]+)f\s*$", re.M)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import hgdo
-from hgdo import firmware as fwm
+from hgdo.crazyflie import firmware as fwm
 from hgdo.controller.geometry import motor_forces_n, wrench_from_forces
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"

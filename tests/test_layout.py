@@ -156,3 +156,17 @@ def test_every_subpackage_says_what_it_owns_and_may_import(sub):
 @pytest.mark.parametrize("old, new", sorted(hgdo.OLD_PATHS.items()))
 def test_old_flat_paths_are_the_new_modules(old, new):
     assert importlib.import_module(f"hgdo.{old}") is importlib.import_module(f"hgdo.{new}")
+
+
+def test_the_readme_layout_table_names_every_module_where_it_lives():
+    readme = (PACKAGE.parents[1] / "README.md").read_text()
+    rows = {line.split("|")[1].strip().strip("`"): line.split("|")[2]
+            for line in readme.splitlines() if line.startswith("| `python/hgdo/")}
+    assert "python/hgdo/controller/" in rows and "python/hgdo/cli/" in rows
+    for path in rows:
+        assert (PACKAGE.parents[1] / path).exists(), path
+    for name, path in all_modules().items():
+        if path.name in ("__init__.py", "__main__.py") or path.parent == PACKAGE:
+            continue
+        row = rows.get(f"python/hgdo/{path.parent.relative_to(PACKAGE).parts[0]}/")
+        assert row is not None and f"`{path.stem}`" in row, f"{name} is not in the README's table"

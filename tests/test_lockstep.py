@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hgdo import Controller, Params, Setpoint, sim
-from hgdo.core import lib
-from hgdo.plant import PlantParams
-from hgdo.reference import ReferenceController
+from hgdo.controller.core import lib
+from hgdo.simulation.plant import PlantParams
+from hgdo.controller.reference import ReferenceController
 
 DURATION_S = 40.0
 

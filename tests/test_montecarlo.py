@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from hgdo import montecarlo as mc
-from hgdo import scenarios as sc
+from hgdo.simulation import montecarlo as mc
+from hgdo.simulation import scenarios as sc
 from hgdo import sim
 
 # A small envelope: 24 flights of 4 s (a few seconds in all), lag up to 150 ms.
@@ -146,7 +146,7 @@ def test_scheduler_without_dask_is_one_line(monkeypatch, capsys):
 def test_the_realistic_envelope_has_every_non_ideality_on():
     """The envelope scenarios fly the realistic vehicle (dead zone at THRUST_MIN, battery sag)
     and sensing (lagged estimate, 80 Hz gyro filter); the plain one is the rigid body."""
-    from hgdo.plant import THRUST_MIN_N
+    from hgdo.simulation.plant import THRUST_MIN_N
     for name in ("envelope", "envelope_hover"):
         scn = sc.scenario(name)
         pp = scn.nominal_plant()

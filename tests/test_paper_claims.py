@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hgdo import scenarios as sc
+from hgdo.simulation import scenarios as sc
 
 SHORT_S = 10.0
 EPS_SWEEP = ("hgdo_0.01", "hgdo_0.04", "hgdo_0.08")

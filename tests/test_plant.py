@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from hgdo.plant import Plant, PlantParams, eta_from_quat, quat_from_eta, rotor_wrench
+from hgdo.simulation.plant import Plant, PlantParams, eta_from_quat, quat_from_eta, rotor_wrench
 
 G = 9.81
 

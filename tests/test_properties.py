@@ -18,8 +18,8 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import hgdo  # noqa: E402
-from hgdo import core  # noqa: E402
-from hgdo.params import PARAM_RANGES, ParamError, Params  # noqa: E402
+from hgdo.controller import core  # noqa: E402
+from hgdo.controller.params import PARAM_RANGES, ParamError, Params  # noqa: E402
 
 BASE = Params.preset("crazyflie")
 VECTOR_FIELDS = {f.name for f in dataclasses.fields(Params) if f.type == "Vec3"}

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import hgdo
-from hgdo import reference as ref
-from hgdo.reference import OUTPUT_FIELDS, ReferenceController
+from hgdo.controller import reference as ref
+from hgdo.controller.reference import OUTPUT_FIELDS, ReferenceController
 
 G = 9.81
 

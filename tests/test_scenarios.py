@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from hgdo import paper
-from hgdo import scenarios as sc
-from hgdo.params import OBSERVERS
+from hgdo.simulation import paper
+from hgdo.simulation import scenarios as sc
+from hgdo.controller.params import OBSERVERS
 
 
 @pytest.fixture(scope="module")

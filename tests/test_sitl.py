@@ -256,7 +256,7 @@ def test_malformed_packets_are_dropped_or_answered_never_fatal():
 
 def _link(sitl):
     pytest.importorskip("cflib", reason="cflib 0.1.34 not installed (pip install '.[fly]')")
-    from hgdo.crazyflie_link import CrazyflieLink, quiet_cflib_logging
+    from hgdo.crazyflie.link import CrazyflieLink, quiet_cflib_logging
     quiet_cflib_logging()
     link = CrazyflieLink(sitl.uri, cache_dir=None)
     link.connect(timeout_s=15.0)
@@ -306,7 +306,7 @@ def test_parameters_written_over_crtp_change_the_simulated_controller():
     with SitlProcess("--force", "0.01,0,0") as sitl:
         link = _link(sitl)
         try:
-            from hgdo.crazyflie_link import float32
+            from hgdo.crazyflie.link import float32
             assert float(link.read_param("hgdo.eps1")) > 0          # the preset's value
             q = _collect(link, ["stateEstimate.x", "ctrltarget.x", "hgdo.d1x",
                                 "hgdo.nRejPar"])
@@ -387,7 +387,7 @@ def test_persistent_parameters_survive_a_restart(tmp_path):
     with SitlProcess("--storage", str(storage)) as sitl:      # a reboot
         link = _link(sitl)
         try:
-            from hgdo.crazyflie_link import float32
+            from hgdo.crazyflie.link import float32
             assert float(link.read_param("hgdo.eps2")) == float32(0.02)
             assert link.persistent_clear("hgdo.eps2")
             assert link.persistent_state("hgdo.eps2")[0] is False
@@ -398,7 +398,7 @@ def test_persistent_parameters_survive_a_restart(tmp_path):
 def test_the_sitl_also_runs_in_a_thread_of_the_test_process():
     # the adapter's statics are per process: the thread must be stopped before other tests
     # drive hgdo.firmware again, which the context manager does
-    from hgdo.sitl import Sitl
+    from hgdo.crazyflie.sitl import Sitl
     lines = []
     with Sitl("127.0.0.1", 0, emit=lines.append, noise=None) as sitl:
         link = RawLink((sitl.host, sitl.port))
@@ -431,7 +431,7 @@ def _compress_quaternion(q):
 
 def test_full_state_setpoints_decode_as_the_firmware():
     import math
-    from hgdo.sitl import Sitl
+    from hgdo.crazyflie.sitl import Sitl
     sitl = Sitl("127.0.0.1", 0, emit=lambda line: None, noise=None)
     try:
         v, lib = sitl.vehicle, sitl.vehicle.lib
@@ -477,7 +477,7 @@ def test_full_state_setpoints_decode_as_the_firmware():
 ])
 def test_high_level_commands_with_unusable_arguments_answer_einval(command, args, what):
     import errno
-    from hgdo.crtp_planner import HighLevelCommander
+    from hgdo.crazyflie.crtp_planner import HighLevelCommander
     hl = HighLevelCommander()
     reply = hl.handle(bytes([command]) + args, 1.0)
     assert reply[0] == command and reply[3] == errno.EINVAL, what
@@ -488,7 +488,7 @@ def test_high_level_commands_with_unusable_arguments_answer_einval(command, args
 
 def test_a_handler_exception_answers_the_client():
     import errno
-    from hgdo.sitl import PORT_SETPOINT_HL, Sitl
+    from hgdo.crazyflie.sitl import PORT_SETPOINT_HL, Sitl
     lines = []
     sitl = Sitl("127.0.0.1", 0, emit=lines.append, noise=None)
     sent = []
@@ -509,7 +509,7 @@ def test_a_handler_exception_answers_the_client():
 
 
 def test_loop_overruns_are_reported_as_they_happen():
-    from hgdo.sitl import Sitl
+    from hgdo.crazyflie.sitl import Sitl
     lines = []
     sitl = Sitl("127.0.0.1", 0, emit=lines.append, noise=None)
     tick = sitl._tick

@@ -43,8 +43,8 @@ import time
 import numpy as np
 
 from hgdo import Params, montecarlo, scenarios, sim
-from hgdo.core import Setpoint
-from hgdo.plant import PlantParams
+from hgdo.controller.core import Setpoint
+from hgdo.simulation.plant import PlantParams
 
 LAGS = (0.02, 0.03, 0.05, 0.07)
 NOISE = sim.SensorNoise.crazyflie()

@@ -703,7 +703,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     sys.path.insert(0, str(ROOT / "bench"))
     import make_inputs  # noqa: E402
     from hgdo import Params
-    from hgdo.core import ffi, params_to_c
+    from hgdo.controller.core import ffi, params_to_c
     meas, sps = make_inputs.read(make_inputs.MANOEUVRE_PATH)
     n = min(args.ticks, len(meas))
     image = Image(build_image(args.build))

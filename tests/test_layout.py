@@ -170,3 +170,10 @@ def test_the_readme_layout_table_names_every_module_where_it_lives():
             continue
         row = rows.get(f"python/hgdo/{path.parent.relative_to(PACKAGE).parts[0]}/")
         assert row is not None and f"`{path.stem}`" in row, f"{name} is not in the README's table"
+
+
+def test_old_flat_paths_are_attributes_of_hgdo_too():
+    assert hgdo.core is importlib.import_module("hgdo.controller.core")
+    assert hgdo.plant is importlib.import_module("hgdo.simulation.plant")
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        hgdo.nothing

@@ -67,5 +67,13 @@ class _OldPathFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
                        "alter_sys=True)\n", f"<{fullname}: {target}>", "exec")
 
 
+def __getattr__(name):
+    # ``import hgdo; hgdo.core.lib``: the old paths are attributes too (the old __init__
+    # imported core and params), loaded on first use
+    if name in OLD_PATHS:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 if not any(isinstance(f, _OldPathFinder) for f in sys.meta_path):
     sys.meta_path.append(_OldPathFinder())

@@ -20,7 +20,6 @@ LONG_MODULES = {
     "hgdo.simulation.plant": "the rigid body, motors, sensing and their realism terms that "
                              "sim/hgdo_sim.c mirrors line by line",
     "hgdo.bench": "the benchmark's build, emulation and report steps in one place",
-    "hgdo.crazyflie.fly": "the hgdo-fly tool: flight sequence, parameter files and logs",
 }
 
 
@@ -147,7 +146,8 @@ def test_modules_stay_under_the_line_budget_or_say_why():
             assert lines <= MAX_LINES, f"{name}: {lines} lines (budget {MAX_LINES})"
 
 
-@pytest.mark.parametrize("sub", ["controller", "simulation", "crazyflie", "crazyflie.sitl", "cli"])
+@pytest.mark.parametrize("sub", ["controller", "simulation", "crazyflie", "crazyflie.sitl",
+                                 "crazyflie.fly", "cli"])
 def test_every_subpackage_says_what_it_owns_and_may_import(sub):
     doc = importlib.import_module(f"hgdo.{sub}").__doc__
     assert doc and "import" in doc and len(doc) > 200

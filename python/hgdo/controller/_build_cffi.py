@@ -47,7 +47,8 @@ MANY_HEADER = pathlib.Path(__file__).resolve().parent / "hgdo_many.h"
 MANY_SOURCES = ["python/hgdo/controller/hgdo_many.c"]
 
 ffibuilder = FFI()
-ffibuilder.cdef(marked_block(CORE_HEADER, "HGDO_CDEF") + marked_block(MANY_HEADER, "HGDO_MANY_CDEF"))
+ffibuilder.cdef(marked_block(CORE_HEADER, "HGDO_CDEF")
+                + marked_block(MANY_HEADER, "HGDO_MANY_CDEF"))
 ffibuilder.set_source(
     "hgdo._hgdo_cffi",
     '#include "hgdo.h"\n#include "hgdo_many.h"',

@@ -1,7 +1,8 @@
 """Stepping the C core from Python at C speed: preallocated numpy records in and out.
 
 ``step_into(controller, measurement, setpoint, tick, output)`` steps once on three numpy
-records, handed to C by address. ``bind_step(controller, measurement, setpoint, output)`` returns ``step(tick) -> status``: the
+records, handed to C by address. ``bind_step(controller, measurement, setpoint, output)``
+returns ``step(tick) -> status``: the
 three numpy records (MEASUREMENT_DTYPE, SETPOINT_DTYPE, OUTPUT_DTYPE, one element each) are
 handed to C once, by address (``ffi.from_buffer``); each call is then one cffi call of
 ``hgdo_step`` reading and writing them, no per-call struct conversion. Write the measurement

@@ -198,7 +198,7 @@ def is_finite_number(x) -> bool:
         return False
 
 
-# ---- the C struct (hgdo_params_t) ----------------------------------------------------------------------------
+# ---- the C struct (hgdo_params_t) --------------------------------------------------------
 
 def params_to_c(params: Params):
     """A new ``hgdo_params_t`` filled from ``params`` (types and shapes checked)."""

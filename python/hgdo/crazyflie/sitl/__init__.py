@@ -1,4 +1,4 @@
-"""The simulated Crazyflie (``hgdo-sitl``): a simulated Crazyflie that unmodified cflib can connect to.
+"""The simulated Crazyflie (``hgdo-sitl``), which unmodified cflib can connect to.
 
 A UDP server on ``udp://HOST:PORT`` (one CRTP packet per datagram, as cflib's UDP driver
 sends them: header byte + up to 30 data bytes, no checksum) that answers as the Crazyflie
@@ -67,7 +67,8 @@ Modules by CRTP service: ``constants``, ``supervisor`` (port 9's state machine),
 ``commander`` (ports 3, 4, 7, 8, 9: memory, high-level and generic commander), ``server``
 (the UDP server, link and platform ports, the real-time loop); the command line is
 ``hgdo.cli.sitl``. May import ``hgdo.controller``, ``hgdo.simulation`` and the rest of
-``hgdo.crazyflie``. Run ``python -m hgdo.sitl --help``. In tests, ``Sitl(...).start()`` runs it in a thread.
+``hgdo.crazyflie``. Run ``python -m hgdo.sitl --help``. In tests, ``Sitl(...).start()`` runs
+it in a thread.
 """
 from .constants import *  # noqa: F401,F403
 from .commander import decompress_quaternion  # noqa: F401

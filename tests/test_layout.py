@@ -132,6 +132,9 @@ def test_lower_layers_do_not_import_higher_ones():
             allowed = ("hgdo.controller", "hgdo.simulation", "hgdo.crazyflie.firmware")
             assert all(d.startswith(allowed) or d in ("hgdo", "hgdo.crazyflie")
                        for d in deps), (name, deps)
+        if name in ("hgdo.crazyflie.firmware", "hgdo.bench"):
+            assert all(d.startswith("hgdo.controller") or d in ("hgdo", "hgdo.crazyflie")
+                       for d in deps), (name, deps)
         if name.startswith("hgdo.crazyflie"):
             assert not any(d.startswith("hgdo.cli") and d != "hgdo.cli.common"
                            for d in deps if not name.endswith("__main__")), (name, deps)

@@ -20,14 +20,18 @@ the compilers, the flags and the git commit in the header, and writes all of it 
   replay bench/flight_inputs.bin and time full / inner-only / skipped ticks and each module
   alone, min / median / p99 ns over >= 1e5 samples each. Host timings are noisy (shared
   machine, frequency scaling) and are never gated.
-* host (Python): one cffi call of hgdo_step, one ``Controller.step`` and the throughput of
-  ``Controller.run_batch``.
+* host (Python): one cffi call of hgdo_step, one ``Controller.step`` (with and without the
+  copy), the array steps (``bind_step``, ``step_into``), ``ControllerArray`` per vehicle-tick
+  over 1000 vehicles, and the throughput of ``Controller.run_batch``.
 
 ``--write-budget`` re-measures the figures the CI gate checks (tests/test_cost_budget.py) and
 rewrites bench/budget.json (measured + 3 %). Sources: a checkout (found from the current
 folder, or ``--source``), else the copy shipped with the installed package (Cortex-M4 and
 Python parts only). Needs cmake and a C compiler; the Cortex-M4 part needs arm-none-eabi-gcc +
 newlib and the ``[bench]`` extra (unicorn, capstone, pyelftools).
+
+The benchmark is its own concern: it may import ``hgdo.controller`` only (the command line is
+``hgdo.cli.bench``); its line count is the build, emulation and report steps in one place.
 """
 from __future__ import annotations
 

@@ -15,8 +15,6 @@ MAX_LINES = 600
 LONG_MODULES = {
     "hgdo.controller.reference": "one float64 model of every equation of the core, kept in "
                                  "one file to read side by side with csrc/",
-    "hgdo.simulation.paper": "the paper reproduction: one scenario table, figure and check "
-                             "per claim",
     "hgdo.simulation.plant": "the rigid body, motors, sensing and their realism terms that "
                              "sim/hgdo_sim.c mirrors line by line",
     "hgdo.bench": "the benchmark's build, emulation and report steps in one place",

@@ -131,7 +131,7 @@ class LocalExecutor:
                 on_done and on_done(results[i])
             return results
         import concurrent.futures as cf
-        from .paper import _pool
+        from .paper_run import _pool
         with _pool(self.jobs) as pool:
             futures = {pool.submit(fn, job, b): i for i, b in enumerate(batches)}
             for fut in cf.as_completed(futures):
@@ -262,7 +262,7 @@ def run(scn: sc.Scenario, flights: int, base_seed: Optional[int] = None,
     items = list(enumerate(int(s) for s in seeds))
     own = ex is None
     ex = LocalExecutor() if own else ex
-    from .paper import Progress
+    from .paper_run import Progress
     bar = Progress(len(items), progress_stream, progress)
     t0 = time.perf_counter()
     try:

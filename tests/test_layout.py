@@ -9,7 +9,9 @@ import pytest
 
 import hgdo
 
-PACKAGE = pathlib.Path(hgdo.__file__).resolve().parent
+# the checkout's sources (the tests run from a checkout; hgdo itself may be installed)
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "python" / "hgdo"
 MAX_LINES = 600
 # modules allowed over MAX_LINES, each with its reason
 LONG_MODULES = {
@@ -31,7 +33,7 @@ def module_name(path: pathlib.Path) -> str:
 
 def all_modules():
     return {module_name(p): p for p in PACKAGE.rglob("*.py")
-            if p.name != "_build_cffi.py" and ".venv" not in p.parts}
+            if p.name != "_build_cffi.py"}
 
 
 def resolve(importer: str, is_package: bool, node) -> list:
@@ -160,12 +162,12 @@ def test_old_flat_paths_are_the_new_modules(old, new):
 
 
 def test_the_readme_layout_table_names_every_module_where_it_lives():
-    readme = (PACKAGE.parents[1] / "README.md").read_text()
+    readme = (ROOT / "README.md").read_text()
     rows = {line.split("|")[1].strip().strip("`"): line.split("|")[2]
             for line in readme.splitlines() if line.startswith("| `python/hgdo/")}
     assert "python/hgdo/controller/" in rows and "python/hgdo/cli/" in rows
     for path in rows:
-        assert (PACKAGE.parents[1] / path).exists(), path
+        assert (ROOT / path).exists(), path
     for name, path in all_modules().items():
         if path.name in ("__init__.py", "__main__.py") or path.parent == PACKAGE:
             continue

@@ -20,14 +20,18 @@ the compilers, the flags and the git commit in the header, and writes all of it 
   replay bench/flight_inputs.bin and time full / inner-only / skipped ticks and each module
   alone, min / median / p99 ns over >= 1e5 samples each. Host timings are noisy (shared
   machine, frequency scaling) and are never gated.
-* host (Python): one cffi call of hgdo_step, one ``Controller.step`` and the throughput of
-  ``Controller.run_batch``.
+* host (Python): one cffi call of hgdo_step, one ``Controller.step`` (with and without the
+  copy), the array steps (``bind_step``, ``step_into``), ``ControllerArray`` per vehicle-tick
+  over 1000 vehicles, and the throughput of ``Controller.run_batch``.
 
 ``--write-budget`` re-measures the figures the CI gate checks (tests/test_cost_budget.py) and
 rewrites bench/budget.json (measured + 3 %). Sources: a checkout (found from the current
 folder, or ``--source``), else the copy shipped with the installed package (Cortex-M4 and
 Python parts only). Needs cmake and a C compiler; the Cortex-M4 part needs arm-none-eabi-gcc +
 newlib and the ``[bench]`` extra (unicorn, capstone, pyelftools).
+
+The benchmark is its own concern: it may import ``hgdo.controller`` only (the command line is
+``hgdo.cli.bench``); its line count is the build, emulation and report steps in one place.
 """
 from __future__ import annotations
 
@@ -193,7 +197,7 @@ def build_host(source: pathlib.Path, build: pathlib.Path) -> None:
 
 
 def host_c(build: pathlib.Path, variants: Sequence[str], samples: int) -> dict:
-    from hgdo.params import MIXERS, OBSERVERS
+    from hgdo.controller.params import MIXERS, OBSERVERS
     results: dict = {}
     for name in variants:
         p = _params(VARIANTS[name])
@@ -215,7 +219,7 @@ def host_c(build: pathlib.Path, variants: Sequence[str], samples: int) -> dict:
 def host_python(meas: np.ndarray, sps: np.ndarray, calls: int) -> dict:
     """ns per cffi call of hgdo_step, per Controller.step, and run_batch ticks per second."""
     import hgdo
-    from hgdo.core import ffi, lib, params_to_c
+    from hgdo.controller.core import ffi, lib, params_to_c
     ctrl_c = ffi.new("hgdo_controller_t *")
     lib.hgdo_init(ctrl_c, params_to_c(_params({})))
     m = ffi.new("hgdo_measurement_t *")
@@ -252,9 +256,41 @@ def host_python(meas: np.ndarray, sps: np.ndarray, calls: int) -> dict:
         for tick in range(1, n + 1):
             ctrl.step(mm, sp, tick)
 
+    def wrapped_no_copy(n: int) -> None:
+        for tick in range(1, n + 1):
+            ctrl.step(mm, sp, tick, copy=False)
+
+    # the array steps (hgdo.controller.arrays): preallocated numpy records, no conversion
+    m_rec, s_rec = meas[100:101].copy(), sps[100:101].copy()
+    o_rec = np.zeros(1, dtype=hgdo.OUTPUT_DTYPE)
+    bound = hgdo.bind_step(hgdo.Controller(_params({})), m_rec, s_rec, o_rec)
+    into_ctrl = hgdo.Controller(_params({}))
+
+    def bound_step(n: int) -> None:
+        for tick in range(1, n + 1):
+            bound(tick)
+
+    def step_into(n: int) -> None:
+        for tick in range(1, n + 1):
+            hgdo.step_into(into_ctrl, m_rec, s_rec, tick, o_rec)
+
+    vehicles = 1000
+    fleet = hgdo.ControllerArray(_params({}), vehicles)
+    fleet_meas = np.repeat(meas[100:101], vehicles)
+    fleet_sps = np.repeat(sps[100:101], vehicles)
+    fleet_out = fleet.outputs()
+
+    def many(n: int) -> None:
+        for tick in range(1, n + 1):
+            fleet.step(fleet_meas, fleet_sps, tick, fleet_out)
+
     raw_ns = best_of(raw, calls)
     loop_ns = best_of(loop_only, calls)
     wrapped_ns = best_of(wrapped, max(calls // 10, 1000))
+    no_copy_ns = best_of(wrapped_no_copy, max(calls // 10, 1000))
+    bound_ns = best_of(bound_step, calls)
+    into_ns = best_of(step_into, max(calls // 10, 1000))
+    many_ns = best_of(many, max(calls // 1000, 20)) / vehicles
     batch = hgdo.Controller(_params({}))
     reps = 5
     best = float("inf")
@@ -264,7 +300,9 @@ def host_python(meas: np.ndarray, sps: np.ndarray, calls: int) -> dict:
         batch.run_batch(meas, sps, first_tick=1)
         best = min(best, (time.perf_counter_ns() - t0) * 1e-9)
     return {"cffi_call_ns": raw_ns, "python_loop_ns": loop_ns,
-            "controller_step_ns": wrapped_ns, "batch_ticks": len(meas),
+            "controller_step_ns": wrapped_ns, "controller_step_no_copy_ns": no_copy_ns,
+            "bound_step_ns": bound_ns, "step_into_ns": into_ns, "many_vehicles": vehicles,
+            "many_ns_per_vehicle_tick": many_ns, "batch_ticks": len(meas),
             "batch_ticks_per_s": len(meas) / best, "batch_ns_per_tick": best * 1e9 / len(meas)}
 
 
@@ -335,7 +373,7 @@ def summarise(run, kinds: np.ndarray) -> dict:
 
 
 def _core_params(name: str = "hgdo") -> bytes:
-    from hgdo.core import ffi, params_to_c
+    from hgdo.controller.core import ffi, params_to_c
     return bytes(ffi.buffer(params_to_c(_params(VARIANTS[name]))))
 
 
@@ -353,7 +391,7 @@ def run_flown(emulate, image, meas: np.ndarray, sps: np.ndarray, n: int):
 
 def run_core(emulate, image, meas: np.ndarray, sps: np.ndarray, n: int, variant: str = "hgdo"):
     """hgdo_step alone over n ticks: (emu, run, kinds)."""
-    from hgdo.core import OUTPUT_DTYPE
+    from hgdo.controller.core import OUTPUT_DTYPE
     emu = emulate.Unicorn(image, CORE_ENTRY)
     r = emu.run(_core_params(variant), meas[:n].tobytes(), sps[:n].tobytes(), n,
                 out_size=OUTPUT_DTYPE.itemsize)
@@ -583,6 +621,14 @@ def format_report(report: dict) -> str:
                       ["one cffi call of hgdo_step (ticks 1..n)", f"{py['cffi_call_ns']:.0f} ns"],
                       ["  of which the Python for-loop", f"{py['python_loop_ns']:.0f} ns"],
                       ["one Controller.step (wrapper, copies)", f"{py['controller_step_ns']:.0f} ns"],
+                      ["python step cost: Controller.step(copy=False)",
+                       f"{py['controller_step_no_copy_ns']:.0f} ns"],
+                      ["python step cost: arrays, bind_step (preallocated records)",
+                       f"{py['bound_step_ns']:.0f} ns"],
+                      ["python step cost: arrays, step_into (records per call)",
+                       f"{py['step_into_ns']:.0f} ns"],
+                      [f"python step cost: ControllerArray, {py['many_vehicles']}-vehicle "
+                       "batch, per vehicle-tick", f"{py['many_ns_per_vehicle_tick']:.0f} ns"],
                       [f"Controller.run_batch, {py['batch_ticks']} ticks",
                        f"{py['batch_ticks_per_s'] / 1e6:.2f} M ticks/s "
                        f"({py['batch_ns_per_tick']:.0f} ns/tick)"]]), ""]

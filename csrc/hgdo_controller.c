@@ -920,6 +920,17 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
     if (!hgdo_inputs_valid(m, sp)) {
         return hgdo_fault(c, out, HGDO_ERR_INPUT);
     }
+    const uint32_t inner_phase = tick % (uint32_t)c->derived.ticks_per_inner;
+    if (inner_phase != 0u && sp->mode == HGDO_MODE_POSITION && c->fault_ticks == 0 &&
+        c->have_outer_cmd) {
+        /* skipped tick, the common case of the path below with nothing to resync and neither
+           loop due (outer ticks fall on inner ticks): hold the last output. Every input was
+           still checked above, so bad input here is a faulted tick on the usual schedule. */
+        hgdo_set_motors(out->motor, c->last_motor);
+        out->status = HGDO_OK;
+        out->event_flags = 0u;
+        return HGDO_OK;
+    }
     if (sp->mode == HGDO_MODE_OFF) {
         hgdo_reset(c);
         for (int i = 0; i < 4; i++) {
@@ -945,7 +956,7 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
     const hgdo_derived_t *d = &c->derived;
     uint32_t flags = 0u;
     int outer_due = (tick % (uint32_t)d->ticks_per_outer) == 0u;
-    int inner_due = (tick % (uint32_t)d->ticks_per_inner) == 0u;
+    int inner_due = inner_phase == 0u;
     if (sp->mode == HGDO_MODE_ATTITUDE) {
         /* inner loop only: the setpoint gives angles and thrust; the translational observer
            restarts consistently when position mode returns */

@@ -325,13 +325,11 @@ static void on_preset_write(hgdo_adapter_t *self)
     accept_or_restore(self, &next, preset);
 }
 
-/* Stabilizer task, start of a step: apply a newly published set if it was read whole. */
-static void apply_published_params(hgdo_adapter_t *self)
+/* Apply the set published under seq if it was read whole (out of line: it runs only on the
+   first step after a parameter write). */
+static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *self,
+                                                                uint32_t seq)
 {
-    uint32_t seq = self->published.seq;
-    if (seq == self->stab.applied_seq || (seq & 1u) != 0u) {
-        return;
-    }
     atomic_signal_fence(memory_order_seq_cst);
     hgdo_params_t next = self->published.params;
     uint8_t out_mode = self->published.out_mode;
@@ -347,6 +345,16 @@ static void apply_published_params(hgdo_adapter_t *self)
         self->stab.out_mode = out_mode;
     } else {
         self->stab.apply_rejected++;
+    }
+}
+
+/* Stabilizer task, start of a step: apply a newly published set. Inline, so that the common
+   step with nothing new costs a compare, not a call with its frame. */
+static inline __attribute__((always_inline)) void apply_published_params(hgdo_adapter_t *self)
+{
+    uint32_t seq = self->published.seq;
+    if (seq != self->stab.applied_seq && (seq & 1u) == 0u) {
+        apply_params_published_as(self, seq);
     }
 }
 

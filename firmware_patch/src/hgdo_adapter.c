@@ -515,9 +515,10 @@ position_axis(stab_mode_t mode, float pos, float vel, float acc, float measured,
     *sp_acc = abs ? acc : 0.0f;
 }
 
-/* Writes every field the core reads in position mode (the attitude fields to 0). */
-static void position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m,
-                              hgdo_setpoint_t *sp)
+/* Writes every field the core reads in position mode (the attitude fields to 0). Inline: it
+   runs every step, and the call cost 10 instructions. */
+static inline __attribute__((always_inline)) void
+position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
 {
     float vx = s->velocity.x, vy = s->velocity.y;
     if (s->velocity_body) {

@@ -325,13 +325,11 @@ static void on_preset_write(hgdo_adapter_t *self)
     accept_or_restore(self, &next, preset);
 }
 
-/* Stabilizer task, start of a step: apply a newly published set if it was read whole. */
-static void apply_published_params(hgdo_adapter_t *self)
+/* Apply the set published under seq if it was read whole (out of line: it runs only on the
+   first step after a parameter write). */
+static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *self,
+                                                                uint32_t seq)
 {
-    uint32_t seq = self->published.seq;
-    if (seq == self->stab.applied_seq || (seq & 1u) != 0u) {
-        return;
-    }
     atomic_signal_fence(memory_order_seq_cst);
     hgdo_params_t next = self->published.params;
     uint8_t out_mode = self->published.out_mode;
@@ -350,6 +348,16 @@ static void apply_published_params(hgdo_adapter_t *self)
     }
 }
 
+/* Stabilizer task, start of a step: apply a newly published set. Inline, so that the common
+   step with nothing new costs a compare, not a call with its frame. */
+static inline __attribute__((always_inline)) void apply_published_params(hgdo_adapter_t *self)
+{
+    uint32_t seq = self->published.seq;
+    if (seq != self->stab.applied_seq && (seq & 1u) == 0u) {
+        apply_params_published_as(self, seq);
+    }
+}
+
 /* ---- conversions -------------------------------------------------------------------------- */
 
 /* A quaternion is accepted when finite with | |q|^2 - 1 | <= 0.02 (|q| within 1 % of 1): the
@@ -365,8 +373,9 @@ static bool finite_abs_below(float v, float limit)
 
 /* The norm check alone covers every component: a NaN or Inf component, or one whose square
    overflows, makes n NaN or Inf (the squares are >= 0, so no Inf - Inf), and |n - 1| <= 0.02
-   bounds each |component| by sqrt(1.02). */
-static bool quaternion_valid(const quaternion_t *q)
+   bounds each |component| by sqrt(1.02). Inline: the state's quaternion is checked every
+   step, and the call cost 7 instructions. */
+static inline __attribute__((always_inline)) bool quaternion_valid(const quaternion_t *q)
 {
     float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w;
     return finite_abs_below(n - 1.0f, QUATERNION_NORM_SQ_TOLERANCE);
@@ -506,9 +515,10 @@ position_axis(stab_mode_t mode, float pos, float vel, float acc, float measured,
     *sp_acc = abs ? acc : 0.0f;
 }
 
-/* Writes every field the core reads in position mode (the attitude fields to 0). */
-static void position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m,
-                              hgdo_setpoint_t *sp)
+/* Writes every field the core reads in position mode (the attitude fields to 0). Inline: it
+   runs every step, and the call cost 10 instructions. */
+static inline __attribute__((always_inline)) void
+position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
 {
     float vx = s->velocity.x, vy = s->velocity.y;
     if (s->velocity_body) {

@@ -203,7 +203,7 @@ MUTANTS: List[Mutant] = [
     m("adapter_quaternion_pitch_components", "pitch from the quaternion's x and y swapped",
       ADAPTER, "float sin_pitch = 2.0f * (w * y - z * x);",
       "float sin_pitch = 2.0f * (w * x - z * y);",
-      "test_known_attitude_proves_pitch_sign_and_quaternion_order"),
+      "test_quaternion_attitude_setpoint_gives_its_zyx_angles"),
     m("adapter_gyro_z_not_converted", "gyro z passed in deg/s (not converted to rad/s)",
       ADAPTER, "m->gyro_radps[2] = sensors->gyro.z * DEG_TO_RAD;",
       "m->gyro_radps[2] = sensors->gyro.z;",
@@ -302,7 +302,7 @@ BUILD_CFFI = ("import pathlib, runpy\n"
 def prepare_cffi_dir(tree: pathlib.Path) -> None:
     folder = tree / CFFI_DIR
     folder.mkdir()
-    for name in ("csrc", "firmware_patch", "sim"):
+    for name in ("csrc", "firmware_patch", "sim", "python"):  # python: hgdo_many.c
         (folder / name).symlink_to(tree / name, target_is_directory=True)
 
 

@@ -57,7 +57,7 @@ MIX = "csrc/hgdo_mixer.c"
 INTERNAL = "csrc/hgdo_internal.h"
 HEADER = "csrc/hgdo.h"
 ADAPTER = "firmware_patch/src/hgdo_adapter.c"
-REFERENCE = "python/hgdo/reference.py"
+REFERENCE = "python/hgdo/controller/reference.py"
 
 
 @dataclasses.dataclass

@@ -81,5 +81,5 @@ def test_a_rejected_write_and_a_preset_change_stay_in_their_instance():
     assert b.get_log("hgdo.nRejPar") == 0
     assert b.applied_params().eps1 == np.float32(0.01)  # the paper preset's eps1
     assert a.applied_params().eps1 == CRAZYFLIE_EPS1
-    # the read-only airframe constants are shared (the firmware's macros)
+    # the read-only airframe constants: the firmware's macros unless set_airframe changed them
     assert a.get_param("hgdo.thrustMax") == b.get_param("hgdo.thrustMax") == fwm.THRUST_MAX_N

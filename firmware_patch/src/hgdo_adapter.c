@@ -82,28 +82,37 @@ void appMain(void)
 #error "hgdo needs CONFIG_ENABLE_THRUST_BAT_COMPENSATED=y: without it a normalised force is raw PWM, not F / THRUST_MAX"
 #endif
 
-/* Read-only params hgdo.armLength, thrustMax, thrustMin, thrust2Torque, cfMass. */
-static const float airframe_arm_length_m = ARM_LENGTH;
-static const float airframe_thrust_max_n = THRUST_MAX;
-static const float airframe_thrust_min_n = THRUST_MIN;
-static const float airframe_thrust_to_torque_m = THRUST2TORQUE;
-static const float airframe_mass_kg = CF_MASS;
+/* The airframe an instance flies: the firmware's macros by default (read-only params
+   hgdo.armLength, thrustMax, thrustMin, thrust2Torque, cfMass, fixed on the vehicle); the host
+   build can give an instance another (hgdo_adapter_set_airframe). */
+typedef struct {
+    float arm_length_m;
+    float thrust_max_n;       /* per motor */
+    float thrust_min_n;       /* per motor: below it a motor gets PWM 0 (motors.c) */
+    float thrust_to_torque_m;
+    float mass_kg;
+} adapter_airframe_t;
 
-/* A preset of the core on this airframe: the vehicle's constants replace the preset's; the
-   crazyflie preset also takes the firmware's mass (the paper preset keeps the paper's). */
-static int32_t preset_on_airframe(hgdo_params_t *p, int32_t preset)
+#define ADAPTER_AIRFRAME_DEFAULTS {ARM_LENGTH, THRUST_MAX, THRUST_MIN, THRUST2TORQUE, CF_MASS}
+
+static const adapter_airframe_t airframe_defaults = ADAPTER_AIRFRAME_DEFAULTS;
+
+/* A preset of the core on an airframe: the airframe's constants replace the preset's; the
+   crazyflie preset also takes the airframe's mass (the paper preset keeps the paper's). */
+static int32_t preset_on_airframe(hgdo_params_t *p, const adapter_airframe_t *airframe,
+                                  int32_t preset)
 {
     int32_t status = hgdo_params_preset(p, preset);
     if (status != HGDO_OK) {
         return status;
     }
-    p->arm_length_m = airframe_arm_length_m;
-    p->thrust_to_torque_m = airframe_thrust_to_torque_m;
-    p->motor_thrust_max_n = airframe_thrust_max_n;
-    p->thrust_max_n = 4.0f * airframe_thrust_max_n;
-    p->motor_thrust_min_n = airframe_thrust_min_n; /* below it a motor gets PWM 0 (motors.c) */
+    p->arm_length_m = airframe->arm_length_m;
+    p->thrust_to_torque_m = airframe->thrust_to_torque_m;
+    p->motor_thrust_max_n = airframe->thrust_max_n;
+    p->thrust_max_n = 4.0f * airframe->thrust_max_n;
+    p->motor_thrust_min_n = airframe->thrust_min_n;
     if (preset == HGDO_PRESET_CRAZYFLIE) {
-        p->mass_kg = airframe_mass_kg;
+        p->mass_kg = airframe->mass_kg;
     }
     return HGDO_OK;
 }
@@ -194,6 +203,7 @@ typedef struct {
    the host build makes as many independent instances as it likes. */
 struct hgdo_adapter {
     adapter_tunables_t tunables;    /* the param variables (param task input) */
+    adapter_airframe_t airframe;    /* read-only on the vehicle: the firmware's macros */
     param_side_t param_side;        /* param task */
     published_params_t published;   /* param task -> stabilizer task */
     adapter_t stab;                 /* stabilizer task */
@@ -314,7 +324,7 @@ static void on_param_write(hgdo_adapter_t *self)
 static void on_preset_write(hgdo_adapter_t *self)
 {
     hgdo_params_t next;
-    if (preset_on_airframe(&next, self->tunables.preset) != HGDO_OK) {
+    if (preset_on_airframe(&next, &self->airframe, self->tunables.preset) != HGDO_OK) {
         self->tunables = self->param_side.tunables;
         self->param_side.rejected++;
         return;
@@ -697,16 +707,16 @@ static void load_initial_params(hgdo_adapter_t *self)
     uint8_t out_mode = (t->out_mode <= HGDO_OUT_FORCE_TORQUE) ? t->out_mode : HGDO_OUT_FORCE;
     hgdo_params_t base;
     uint32_t rejected = 0u;
-    if (preset_on_airframe(&base, preset) != HGDO_OK) {
+    if (preset_on_airframe(&base, &self->airframe, preset) != HGDO_OK) {
         preset = HGDO_PRESET_CRAZYFLIE;
-        preset_on_airframe(&base, preset);
+        preset_on_airframe(&base, &self->airframe, preset);
         rejected++;
     }
     hgdo_params_t next = base;
     if (preset != HGDO_PRESET_CRAZYFLIE) {
         hgdo_params_t cf;
         adapter_tunables_t cf_t, preset_t;
-        preset_on_airframe(&cf, HGDO_PRESET_CRAZYFLIE);
+        preset_on_airframe(&cf, &self->airframe, HGDO_PRESET_CRAZYFLIE);
         tunables_from_params(&cf_t, &cf, HGDO_PRESET_CRAZYFLIE, out_mode);
         tunables_from_params(&preset_t, &base, (uint8_t)preset, out_mode);
         /* field by field: the three uint8 flags after preset singly, then the floats */
@@ -887,7 +897,33 @@ void hgdo_adapter_defaults(hgdo_adapter_t *self)
 {
     memset(self, 0, sizeof *self);
     self->tunables = tunable_defaults;
+    self->airframe = airframe_defaults;
 }
+
+#ifndef CRAZYFLIE_FW
+int32_t hgdo_adapter_set_airframe(hgdo_adapter_t *self, float arm_length_m, float thrust_max_n,
+                                  float thrust_min_n, float thrust_to_torque_m, float mass_kg)
+{
+    const adapter_airframe_t airframe = {arm_length_m, thrust_max_n, thrust_min_n,
+                                         thrust_to_torque_m, mass_kg};
+    /* before the first init the tunables are what load_initial_params will read */
+    bool loaded = self->stab.params_loaded;
+    const adapter_tunables_t *current = loaded ? &self->param_side.tunables : &self->tunables;
+    uint8_t preset = current->preset;
+    uint8_t out_mode = current->out_mode;
+    hgdo_params_t next;
+    if (preset_on_airframe(&next, &airframe, preset) != HGDO_OK ||
+        hgdo_params_check(&next, 0, 0u) != HGDO_OK) {
+        return HGDO_ERR_PARAM; /* nothing changed */
+    }
+    self->airframe = airframe;
+    tunables_from_params(&self->tunables, &next, preset, out_mode);
+    if (loaded) {
+        accept_or_restore(self, &next, preset); /* applied at the start of the next step */
+    }
+    return HGDO_OK;
+}
+#endif
 
 void hgdo_adapter_param_written(hgdo_adapter_t *self, bool preset_written)
 {
@@ -900,7 +936,8 @@ void hgdo_adapter_param_written(hgdo_adapter_t *self, bool preset_written)
 
 /* ---- the firmware's view: one static instance ---------------------------------------------- */
 /* Initialised in .data: the firmware reports a parameter's default from the .data image. */
-static hgdo_adapter_t firmware_adapter = {.tunables = ADAPTER_TUNABLE_DEFAULTS};
+static hgdo_adapter_t firmware_adapter = {.tunables = ADAPTER_TUNABLE_DEFAULTS,
+                                          .airframe = ADAPTER_AIRFRAME_DEFAULTS};
 
 hgdo_adapter_t *hgdo_adapter_instance(void)
 {
@@ -1002,11 +1039,11 @@ HGDO_PARAM(PARAM_FLOAT, tiltMax, &firmware_adapter.tunables.tilt_max_deg)
 HGDO_PARAM(PARAM_FLOAT, dhat1Max, &firmware_adapter.tunables.dhat1_max)
 HGDO_PARAM(PARAM_FLOAT, dhat2Max, &firmware_adapter.tunables.dhat2_max)
 /* the airframe constants in use (the firmware's macros), read-only */
-PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, armLength, &airframe_arm_length_m)
-PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrustMax, &airframe_thrust_max_n)
-PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrustMin, &airframe_thrust_min_n)
-PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrust2Torque, &airframe_thrust_to_torque_m)
-PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, cfMass, &airframe_mass_kg)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, armLength, &firmware_adapter.airframe.arm_length_m)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrustMax, &firmware_adapter.airframe.thrust_max_n)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrustMin, &firmware_adapter.airframe.thrust_min_n)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, thrust2Torque, &firmware_adapter.airframe.thrust_to_torque_m)
+PARAM_ADD(PARAM_FLOAT | PARAM_RONLY, cfMass, &firmware_adapter.airframe.mass_kg)
 PARAM_GROUP_STOP(hgdo)
 
 LOG_GROUP_START(hgdo)

@@ -57,6 +57,13 @@ const hgdo_output_t *hgdo_adapter_output_of(const hgdo_adapter_t *self);
 const hgdo_params_t *hgdo_adapter_params_of(const hgdo_adapter_t *self);
 int32_t hgdo_adapter_setpoint_kind_of(const hgdo_adapter_t *self);
 uint32_t hgdo_adapter_nonfinite_count_of(const hgdo_adapter_t *self);
+/** Defined in the host build only (the vehicle flies the firmware's macros; a call there does
+    not link; the declaration stays unconditional for the cffi cdef): fly this instance on another
+    airframe (per-motor thrusts [N], arm [m], thrust-to-torque [m], mass [kg]) and re-apply its
+    current preset on it. HGDO_ERR_PARAM, nothing changed, if the resulting params fail
+    hgdo_params_check. */
+int32_t hgdo_adapter_set_airframe(hgdo_adapter_t *self, float arm_length_m, float thrust_max_n,
+                                  float thrust_min_n, float thrust_to_torque_m, float mass_kg);
 /* HGDO_FW_CDEF_END */
 
 #endif

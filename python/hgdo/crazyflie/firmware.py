@@ -7,8 +7,10 @@ called tick by tick exactly as the firmware's stabilizer loop calls it: firmware
 ``control_t`` out. Parameters and logs are the adapter's real ``hgdo`` groups, read from the
 tables its PARAM/LOG macros build on the host.
 
-The adapter keeps its state in file-level statics, as firmware code does: there is one
-instance per process, and creating a :class:`FirmwareController` re-initialises it.
+The firmware's entry points drive one static adapter instance (``own_instance=False``);
+``own_instance=True`` gives a :class:`FirmwareController` an independent instance of its own,
+which can also fly another airframe (``airframe=`` or :meth:`FirmwareController.set_airframe`;
+on the vehicle the airframe is the firmware's compile-time macros).
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ from typing import Optional
 import numpy as np
 
 from ..controller.core import MEASUREMENT_DTYPE, OUTPUT_DTYPE, SETPOINT_DTYPE, Setpoint
-from ..controller.params import HgdoError, ParamError, PRESETS
+from ..controller.params import HgdoError, ParamError, Params, PRESETS, validate
 
 try:
     from .._hgdo_fw_cffi import ffi, lib
@@ -68,18 +70,28 @@ ARM_LENGTH_M = _airframe_constant("armLength")
 THRUST2TORQUE_M = _airframe_constant("thrust2Torque")
 CF_MASS_KG = _airframe_constant("cfMass")
 
+# hgdo_adapter_set_airframe's arguments, in order, with the hgdo params field each one sets
+AIRFRAME_FIELDS = (("arm_length_m", "arm_length_m"), ("thrust_max_n", "motor_thrust_max_n"),
+                   ("thrust_min_n", "motor_thrust_min_n"),
+                   ("thrust_to_torque_m", "thrust_to_torque_m"), ("mass_kg", "mass_kg"))
+
 
 class FirmwareController:
     """Drive the adapter's ``controllerOutOfTree`` from Python, as stabilizer.c does."""
 
     _own = False  # the static instance unless __init__ says otherwise
 
-    def __init__(self, preset: Optional[str] = "crazyflie", own_instance: bool = False):
+    def __init__(self, preset: Optional[str] = "crazyflie", own_instance: bool = False,
+                 airframe: Optional[dict] = None):
         """``own_instance=False``: the firmware's static adapter instance, what the
         ``controllerOutOfTree*`` entry points and the param/log tables drive (one per process,
         as on the vehicle). ``own_instance=True``: a fresh adapter instance of its own (the
         adapter's self-struct, tunables at their defaults), independent of every other, with
-        the same param and log names."""
+        the same param and log names. ``airframe`` (own instance only): see
+        :meth:`set_airframe`."""
+        if airframe is not None and not own_instance:
+            raise ParamError("airframe", "the firmware's static instance flies the firmware's "
+                             "macros; use own_instance=True for another airframe")
         if own_instance:
             self._buffer = ffi.new("char[]", lib.hgdo_adapter_size())
             self._self = ffi.cast("hgdo_adapter_t *", self._buffer)
@@ -99,6 +111,45 @@ class FirmwareController:
             self.set_param("hgdo.preset", PRESETS[preset])
             self.set_param("hgdo.outMode", lib.HGDO_OUT_FORCE)
         self.init()
+        if airframe is not None:
+            self.set_airframe(**airframe)
+
+    # ---- the airframe -------------------------------------------------------------------
+    def airframe(self) -> dict:
+        """The airframe this instance flies (hgdo_adapter_set_airframe's argument names)."""
+        return {name: self.get_param(param) for name, param in
+                zip((n for n, _ in AIRFRAME_FIELDS),
+                    ("armLength", "thrustMax", "thrustMin", "thrust2Torque", "cfMass"))}
+
+    def set_airframe(self, arm_length_m: float, thrust_max_n: float, thrust_min_n: float,
+                     thrust_to_torque_m: float, mass_kg: float) -> None:
+        """Fly this (own) instance on another airframe: per-motor thrust max and min [N], arm
+        [m], thrust-to-torque [m], mass [kg]. The current preset is re-applied on it (every
+        tunable reloads), effective at the next step. An invalid airframe raises ParamError
+        naming the field and changes nothing."""
+        if not self._own:
+            raise ParamError("airframe", "the firmware's static instance flies the firmware's "
+                             "macros; use own_instance=True for another airframe")
+        values = (arm_length_m, thrust_max_n, thrust_min_n, thrust_to_torque_m, mass_kg)
+        status = lib.hgdo_adapter_set_airframe(self._self, *(float(v) for v in values))
+        if status != lib.HGDO_OK:
+            raise self._airframe_error(values)
+
+    def _airframe_error(self, values: tuple) -> ParamError:
+        """The rejection of an airframe, naming the argument: the core's own check on the
+        set the adapter built (the current preset with the airframe over it)."""
+        preset_name = {v: k for k, v in PRESETS.items()}[self.get_param("hgdo.preset")]
+        fields = {field: float(v) for (_, field), v in zip(AIRFRAME_FIELDS, values)}
+        fields["thrust_max_n"] = 4.0 * fields["motor_thrust_max_n"]
+        if preset_name != "crazyflie":
+            del fields["mass_kg"]  # only the crazyflie preset takes the airframe's mass
+        argument = {field: name for name, field in AIRFRAME_FIELDS}
+        argument["thrust_max_n"] = "thrust_max_n"
+        try:
+            validate(Params.preset(preset_name).replace(**fields))
+        except ParamError as exc:
+            return ParamError(argument.get(exc.field, exc.field), exc.reason)
+        return ParamError("airframe", "rejected by the adapter")  # pragma: no cover
 
     # ---- the three entry points ----------------------------------------------------------
     def init(self) -> None:
@@ -208,7 +259,9 @@ class FirmwareController:
     # ---- control_t to motors (the firmware's power distribution) -------------------------
     def motor_commands(self) -> np.ndarray:
         """Normalised motor forces the firmware would send for ``control`` (0..1, M1..M4)."""
-        return power_distribution(self.control)
+        return power_distribution(self.control, self.get_param("hgdo.armLength"),
+                                  self.get_param("hgdo.thrustMax"),
+                                  self.get_param("hgdo.thrust2Torque"))
 
 
 def _record(pointer, dtype) -> np.void:
@@ -216,20 +269,22 @@ def _record(pointer, dtype) -> np.void:
     return np.frombuffer(raw, dtype=dtype)[0]
 
 
-def power_distribution(control) -> np.ndarray:
+def power_distribution(control, arm_length_m: float = ARM_LENGTH_M,
+                       thrust_max_n: float = THRUST_MAX_N,
+                       thrust_to_torque_m: float = THRUST2TORQUE_M) -> np.ndarray:
     """The firmware's power distribution for the force and force/torque modes (our reading of
     power_distribution_quadrotor.c): force mode clips each motor to [0, 1]; force/torque mode
     uses the X allocation, clips negative forces at 0 and scales by THRUST_MAX."""
     if control.controlMode == lib.controlModeForce:
         return np.clip(np.array(list(control.normalizedForces), dtype=np.float64), 0.0, 1.0)
     if control.controlMode == lib.controlModeForceTorque:
-        arm = 0.707106781 * ARM_LENGTH_M
+        arm = 0.707106781 * arm_length_m
         r = 0.25 / arm * control.torqueX
         p = 0.25 / arm * control.torqueY
         t = 0.25 * control.thrustSi
-        y = 0.25 * control.torqueZ / THRUST2TORQUE_M
+        y = 0.25 * control.torqueZ / thrust_to_torque_m
         forces = np.array([t - r - p - y, t - r + p + y, t + r + p - y, t + r - p + y])
-        return np.clip(np.maximum(forces, 0.0) / THRUST_MAX_N, 0.0, 1.0)
+        return np.clip(np.maximum(forces, 0.0) / thrust_max_n, 0.0, 1.0)
     raise HgdoError(f"control mode {control.controlMode} is not one the adapter writes")
 
 
@@ -309,11 +364,12 @@ def _clear_modes(setpoint) -> None:
     m.x = m.y = m.z = m.roll = m.pitch = m.yaw = m.quat = lib.modeDisable
 
 
-def fill_setpoint(setpoint, sp: Setpoint) -> None:
+def fill_setpoint(setpoint, sp: Setpoint, thrust_max_n: float = THRUST_MAX_N) -> None:
     """Our Setpoint as the firmware would carry it: position mode as the high-level commander
     sends it (x/y/z modeAbs with velocity and acceleration feed-forward, yaw modeAbs in
     degrees), attitude mode as the client's manual mode (roll/pitch/yaw modeAbs in degrees,
-    legacy pitch sign and thrust scale), off as the null setpoint."""
+    legacy pitch sign and thrust scale: full scale is 4 x ``thrust_max_n``, the airframe's per
+    motor maximum), off as the null setpoint."""
     ffi.memmove(setpoint, b"\0" * ffi.sizeof("setpoint_t"), ffi.sizeof("setpoint_t"))
     _clear_modes(setpoint)
     if sp.mode == "off":
@@ -333,7 +389,7 @@ def fill_setpoint(setpoint, sp: Setpoint) -> None:
         setpoint.attitude.roll = math.degrees(sp.eta_rad[0])
         setpoint.attitude.pitch = -math.degrees(sp.eta_rad[1])
         setpoint.attitude.yaw = math.degrees(sp.eta_rad[2])
-        setpoint.thrust = sp.thrust_n / (4 * THRUST_MAX_N) * LEGACY_THRUST_FULL_SCALE
+        setpoint.thrust = sp.thrust_n / (4 * thrust_max_n) * LEGACY_THRUST_FULL_SCALE
     else:
         raise ValueError(f"setpoint.mode: unknown mode {sp.mode!r}")
 

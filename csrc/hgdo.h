@@ -326,20 +326,55 @@ void hgdo_reset(hgdo_controller_t *c);
 /** 1 if every mutable float of c's state is finite (and c is not NULL), else 0. */
 int32_t hgdo_state_finite(const hgdo_controller_t *c);
 
+/** What hgdo_step reads of its inputs on a tick (hgdo_step_reads). */
+typedef enum {
+    HGDO_READS_MODE = 0,     /**< setpoint.mode only: a steady position-mode tick, no loop due */
+    HGDO_READS_ATTITUDE = 1, /**< the mode, measurement.eta_rad and gyro_radps: a steady
+                                  position-mode tick with only the inner loop due */
+    HGDO_READS_ALL = 2       /**< every field of the measurement and the setpoint */
+} hgdo_reads_t;
+
+/**
+ * What hgdo_step(c, m, sp, tick, out) will read, given sp->mode and c's state before the step:
+ * with mode POSITION, no fault pending (the last tick was valid) and an attitude command held
+ * (a position-mode tick ran since init/reset/cut/off), a tick where neither loop is due reads
+ * only the mode and one where only the inner loop is due reads the mode and the attitude
+ * measurement; every other tick (outer ticks, attitude mode, the first tick, every tick of a
+ * fault and the tick after it) reads every field. hgdo_step checks exactly what it reads: a bad
+ * field a tick does not read cannot reach the motors or the state, and the next tick that
+ * reads it faults (1 ms later at the default rates). A caller converting its inputs (the
+ * firmware adapter) may skip what is not read. HGDO_READS_ALL for a NULL c.
+ */
+uint32_t hgdo_step_reads(const hgdo_controller_t *c, int32_t mode, uint32_t tick);
+
+/**
+ * hgdo_step_reads, and when that is HGDO_READS_MODE the whole hgdo_step of that tick (the same
+ * code: out->motor the held motors, status HGDO_OK, event_flags 0), so a caller converting its
+ * inputs converts nothing on such ticks. Any other result changes nothing: the caller
+ * converts what the tick reads and calls hgdo_step. HGDO_READS_ALL for a NULL c or out.
+ */
+uint32_t hgdo_step_reads_or_hold(hgdo_controller_t *c, int32_t mode, uint32_t tick,
+                                 hgdo_output_t *out);
+
 /**
  * The input check of hgdo_step with a reason: HGDO_OK, or HGDO_ERR_INPUT (HGDO_ERR_NULL for a
  * NULL m or sp) with message naming the first invalid field, e.g.
  * "measurement.position_m[0]: |1.00e+30| > 1e4 limit" or "setpoint.mode: unknown mode 7".
- * Accepts exactly what hgdo_step accepts.
+ * hgdo_input_check checks every field (what hgdo_step accepts on a tick that reads all);
+ * hgdo_input_check_reads only what a tick with that hgdo_reads_t reads (the mode always): it
+ * accepts exactly what hgdo_step accepts on such a tick.
  */
 int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp, char *message,
                          uint32_t message_size);
+int32_t hgdo_input_check_reads(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
+                               uint32_t reads, char *message, uint32_t message_size);
 
 /**
  * One tick of the caller's tick_rate_hz clock. tick is the caller's tick counter (the
  * firmware's stabilizerStep). Per tick, in this order (SPEC 6):
- *  - input check: any non-finite field, a magnitude above its HGDO_LIMIT_* or an unknown mode
- *    -> status HGDO_ERR_INPUT (hgdo_input_check says which field). Fault handling, the same
+ *  - input check of what the tick reads (hgdo_step_reads): any non-finite field, a magnitude
+ *    above its HGDO_LIMIT_* or an unknown mode -> status HGDO_ERR_INPUT
+ *    (hgdo_input_check_reads says which field). Fault handling, the same
  *    for HGDO_ERR_OUTPUT (a non-finite motor command, wrench or observer state, after which
  *    every integrating state is restarted at once):
  *      hold: for fault ticks 1 .. fault_hold_ticks the last valid motors AND the last valid

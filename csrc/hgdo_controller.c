@@ -569,20 +569,72 @@ HGDO_INLINE int hgdo_vec_within_bits(const float v[3], uint32_t limit_bits)
            hgdo_magnitude_bits(v[2]) <= limit_bits;
 }
 
-/* Range/finiteness check of everything the step reads; false for any NaN or Inf. Every field
-   is compared as |x| <= limit exactly (hgdo_within), on the bit patterns. */
+/*
+ * What a tick reads (hgdo_step_reads): in position mode, with no fault pending and an attitude
+ * command held, a tick where neither loop is due reads only the mode, and an inner-only tick
+ * the mode and the attitude measurement (eta, gyro: H(eta), HGDO2, SMC2, b(eta)); every other
+ * tick reads every field. Outer ticks fall on inner ticks (the rates divide each other).
+ */
+HGDO_INLINE uint32_t hgdo_reads_of(const hgdo_controller_t *c, int32_t mode, uint32_t tick)
+{
+    if (mode != HGDO_MODE_POSITION || c->fault_ticks != 0 || !c->have_outer_cmd) {
+        return HGDO_READS_ALL;
+    }
+    if (tick % (uint32_t)c->derived.ticks_per_inner != 0u) {
+        return HGDO_READS_MODE; /* not an inner tick, so not an outer one either */
+    }
+    return (tick % (uint32_t)c->derived.ticks_per_outer == 0u) ? HGDO_READS_ALL
+                                                                : HGDO_READS_ATTITUDE;
+}
+
+uint32_t hgdo_step_reads(const hgdo_controller_t *c, int32_t mode, uint32_t tick)
+{
+    return (c == 0) ? HGDO_READS_ALL : hgdo_reads_of(c, mode, tick);
+}
+
+/* The whole step of a tick that reads only the mode: hold the last output. */
+HGDO_INLINE int32_t hgdo_hold_unread_tick(const hgdo_controller_t *c, hgdo_output_t *out)
+{
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        out->motor[i] = c->last_motor[i];
+    }
+    out->status = HGDO_OK;
+    out->event_flags = 0u;
+    return HGDO_OK;
+}
+
+uint32_t hgdo_step_reads_or_hold(hgdo_controller_t *c, int32_t mode, uint32_t tick,
+                                 hgdo_output_t *out)
+{
+    if (c == 0 || out == 0) {
+        return HGDO_READS_ALL;
+    }
+    uint32_t reads = hgdo_reads_of(c, mode, tick);
+    if (reads == HGDO_READS_MODE) {
+        hgdo_hold_unread_tick(c, out);
+    }
+    return reads;
+}
+
+/* Range/finiteness check of the attitude measurement (what an inner-only tick reads). */
+HGDO_INLINE int hgdo_attitude_inputs_valid(const hgdo_measurement_t *m)
+{
+    return hgdo_vec_within_bits(m->eta_rad, hgdo_magnitude_bits(HGDO_LIMIT_ANGLE_RAD)) &&
+           hgdo_vec_within_bits(m->gyro_radps, hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS));
+}
+
+/* Range/finiteness check of every field; false for any NaN or Inf. Every field is compared
+   as |x| <= limit exactly (hgdo_within), on the bit patterns. */
 static int hgdo_inputs_valid(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp)
 {
     const uint32_t position = hgdo_magnitude_bits(HGDO_LIMIT_POSITION_M);
     const uint32_t velocity = hgdo_magnitude_bits(HGDO_LIMIT_VELOCITY_MPS);
     const uint32_t accel = hgdo_magnitude_bits(HGDO_LIMIT_ACCEL_MPS2);
     const uint32_t angle = hgdo_magnitude_bits(HGDO_LIMIT_ANGLE_RAD);
-    const uint32_t rate = hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS);
     const uint32_t thrust = hgdo_magnitude_bits(HGDO_LIMIT_THRUST_N);
     return hgdo_vec_within_bits(m->position_m, position) &&
-           hgdo_vec_within_bits(m->velocity_mps, velocity) &&
-           hgdo_vec_within_bits(m->eta_rad, angle) &&
-           hgdo_vec_within_bits(m->gyro_radps, rate) &&
+           hgdo_vec_within_bits(m->velocity_mps, velocity) && hgdo_attitude_inputs_valid(m) &&
            (sp->mode == HGDO_MODE_OFF || sp->mode == HGDO_MODE_POSITION ||
             sp->mode == HGDO_MODE_ATTITUDE) &&
            hgdo_vec_within_bits(sp->position_m, position) &&
@@ -654,8 +706,12 @@ static int32_t hgdo_check_fields(const void *record, const hgdo_input_field_t *f
     return HGDO_OK;
 }
 
-int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp, char *message,
-                         uint32_t message_size)
+/* The attitude measurement's rows of hgdo_measurement_fields (eta_rad, gyro_radps). */
+#define HGDO_ATTITUDE_FIELDS_FIRST 2u
+#define HGDO_ATTITUDE_FIELDS_COUNT 2u
+
+int32_t hgdo_input_check_reads(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
+                               uint32_t reads, char *message, uint32_t message_size)
 {
     hgdo_msg_t msg = {message, message_size, 0u};
     hgdo_msg_add(&msg, "");
@@ -666,7 +722,14 @@ int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
     const uint32_t n_meas =
         (uint32_t)(sizeof hgdo_measurement_fields / sizeof hgdo_measurement_fields[0]);
     const uint32_t n_sp = (uint32_t)(sizeof hgdo_setpoint_fields / sizeof hgdo_setpoint_fields[0]);
-    if (hgdo_check_fields(m, hgdo_measurement_fields, n_meas, &msg) != HGDO_OK) {
+    int32_t status = HGDO_OK;
+    if (reads == HGDO_READS_ATTITUDE) {
+        status = hgdo_check_fields(m, hgdo_measurement_fields + HGDO_ATTITUDE_FIELDS_FIRST,
+                                   HGDO_ATTITUDE_FIELDS_COUNT, &msg);
+    } else if (reads != HGDO_READS_MODE) {
+        status = hgdo_check_fields(m, hgdo_measurement_fields, n_meas, &msg);
+    }
+    if (status != HGDO_OK) {
         return HGDO_ERR_INPUT;
     }
     if (sp->mode != HGDO_MODE_OFF && sp->mode != HGDO_MODE_POSITION &&
@@ -691,7 +754,16 @@ int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
         hgdo_msg_add(&msg, " (0 off, 1 position, 2 attitude)");
         return HGDO_ERR_INPUT;
     }
+    if (reads == HGDO_READS_ATTITUDE || reads == HGDO_READS_MODE) {
+        return HGDO_OK;
+    }
     return hgdo_check_fields(sp, hgdo_setpoint_fields, n_sp, &msg);
+}
+
+int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp, char *message,
+                         uint32_t message_size)
+{
+    return hgdo_input_check_reads(m, sp, HGDO_READS_ALL, message, message_size);
 }
 
 /* Estimate handed to the control law: zero without an observer, optionally clamped. */
@@ -917,20 +989,18 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         out->event_flags = HGDO_FLAG_CUT;
         return HGDO_ERR_NULL;
     }
-    if (!hgdo_inputs_valid(m, sp)) {
+    /* Each tick checks what it reads (hgdo_step_reads): everything, or on the steady ticks of
+       position mode only the attitude measurement or nothing. A bad field that this tick does
+       not read cannot reach the motors or the state; the first tick that reads it faults. */
+    const uint32_t reads = hgdo_reads_of(c, sp->mode, tick);
+    if (reads == HGDO_READS_MODE) {
+        return hgdo_hold_unread_tick(c, out); /* neither loop due, nothing to resync */
+    }
+    if (reads == HGDO_READS_ATTITUDE ? !hgdo_attitude_inputs_valid(m)
+                                     : !hgdo_inputs_valid(m, sp)) {
         return hgdo_fault(c, out, HGDO_ERR_INPUT);
     }
     const uint32_t inner_phase = tick % (uint32_t)c->derived.ticks_per_inner;
-    if (inner_phase != 0u && sp->mode == HGDO_MODE_POSITION && c->fault_ticks == 0 &&
-        c->have_outer_cmd) {
-        /* skipped tick, the common case of the path below with nothing to resync and neither
-           loop due (outer ticks fall on inner ticks): hold the last output. Every input was
-           still checked above, so bad input here is a faulted tick on the usual schedule. */
-        hgdo_set_motors(out->motor, c->last_motor);
-        out->status = HGDO_OK;
-        out->event_flags = 0u;
-        return HGDO_OK;
-    }
     if (sp->mode == HGDO_MODE_OFF) {
         hgdo_reset(c);
         for (int i = 0; i < 4; i++) {

@@ -47,14 +47,14 @@ def test_force_torque_wrench_follows_the_cut_schedule(fw):
     fw.set_param("hgdo.outMode", lib.HGDO_OUT_FORCE_TORQUE)
     hover_state(fw)
     fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0, 0.0, 0.5)))
-    for tick in range(1, 501):
+    for tick in range(1, 500):
         fw.step(tick)
     assert fw.control.controlMode == lib.controlModeForceTorque
     held = (fw.control.thrustSi, fw.control.torqueX, fw.control.torqueY, fw.control.torqueZ)
     assert held[0] > 0.05  # flying (the static test state makes the observer lower it)
-    fw.state.position.x = float("nan")
+    fw.state.position.x = float("nan")  # from outer tick 500, which reads the position
     for k in range(2000):
-        fw.step(501 + k)
+        fw.step(500 + k)
         wrench = (fw.control.thrustSi, fw.control.torqueX, fw.control.torqueY,
                   fw.control.torqueZ)
         assert all(math.isfinite(v) for v in wrench), k
@@ -70,12 +70,13 @@ def test_one_bad_yaw_rate_setpoint_faults_only_its_own_ticks(fw, bad):
     hover_state(fw)
     hover_stream_setpoint(fw)
     tick = 1
-    for _ in range(300):
+    for _ in range(299):
         fw.step(tick)
         tick += 1
     yaw_before = fw.core_setpoint()["yaw_rad"]
     held = list(fw.control.normalizedForces)
-    # one setpoint at 100 Hz: the commander hands it to 10 consecutive 1 kHz steps
+    # one setpoint at 100 Hz: the commander hands it to 10 consecutive 1 kHz steps, here from
+    # outer tick 300 (the ticks that read the setpoint: outer ticks, and every tick of a fault)
     fw.setpoint.attitudeRate.yaw = bad
     for k in range(10):
         fw.step(tick)
@@ -127,13 +128,13 @@ def test_nan_quaternion_on_the_first_tick_after_off_is_not_latched(fw):
 def test_bad_state_quaternion_is_bad_input(fw, xyzw):
     hover_state(fw)
     fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0, 0.0, 0.5)))
-    for tick in range(1, 101):
+    for tick in range(1, 100):
         fw.step(tick)
     held = list(fw.control.normalizedForces)
     q = fw.state.attitudeQuaternion
     q.x, q.y, q.z, q.w = xyzw
-    for k in range(HOLD_TICKS + 5):
-        fw.step(101 + k)
+    for k in range(HOLD_TICKS + 5):  # from outer tick 100
+        fw.step(100 + k)
         assert fw.get_log("hgdo.status") == lib.HGDO_ERR_INPUT
         assert list(fw.control.normalizedForces) == (held if k < HOLD_TICKS else [0.0] * 4)
     assert_adapter_state_finite()
@@ -148,12 +149,12 @@ def test_bad_estimator_angle_is_bad_input(fw, field, value):
     # and recovers when valid angles return
     hover_state(fw)
     fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0, 0.0, 0.5)))
-    for tick in range(1, 101):
+    for tick in range(1, 100):
         fw.step(tick)
     held = list(fw.control.normalizedForces)
     setattr(fw.state.attitude, field, value)
-    for k in range(HOLD_TICKS + 5):
-        fw.step(101 + k)
+    for k in range(HOLD_TICKS + 5):  # from outer tick 100
+        fw.step(100 + k)
         assert fw.get_log("hgdo.status") == lib.HGDO_ERR_INPUT
         assert list(fw.control.normalizedForces) == (held if k < HOLD_TICKS else [0.0] * 4)
     assert_adapter_state_finite()

@@ -54,18 +54,18 @@ def test_many_vehicles_with_their_own_parameters_equal_one_controller_each():
                            * (1.0 + 0.05 * i)) for i in range(n)]
     meas_t, sps_t = zip(*(inputs(rng, n) for _ in range(TICKS)))
     meas_t, sps_t = np.stack(meas_t), np.stack(sps_t)       # ticks x vehicles
-    meas_t[100, 3]["position_m"][0] = np.nan                # vehicle 3 rejects tick 101
+    meas_t[99, 3]["position_m"][0] = np.nan                 # vehicle 3 rejects outer tick 100
     fleet = ControllerArray(params)
     out = fleet.outputs()
     got = np.zeros((TICKS, n), hgdo.OUTPUT_DTYPE)
     for tick in range(1, TICKS + 1):
         not_ok = fleet.step(meas_t[tick - 1], sps_t[tick - 1], tick, out)
-        assert not_ok == (1 if tick == 101 else 0)
+        assert not_ok == (1 if tick == 100 else 0)
         got[tick - 1] = out
     for i in range(n):
         expected = per_call(params[i], meas_t[:, i], sps_t[:, i])
         assert got[:, i].tobytes() == expected.tobytes(), f"vehicle {i}"
-    assert got[100, 3]["status"] == hgdo.controller.clib.lib.HGDO_ERR_INPUT
+    assert got[99, 3]["status"] == hgdo.controller.clib.lib.HGDO_ERR_INPUT
     assert np.all(np.isfinite(got["motor"]))                 # the NaN reached no motor
     # the vehicles differ (per-vehicle parameters took effect)
     assert not np.array_equal(got[:, 0]["motor"], got[:, n - 1]["motor"])

@@ -79,19 +79,42 @@ def test_nan_in_every_input_field_raises_and_output_stays_safe():
             for bad in (math.nan, math.inf, -math.inf):
                 ctrl = hgdo.Controller(hgdo.Params.preset("crazyflie"))
                 meas, sp = hgdo.Measurement(position_m=(0, 0, 0.45)), hgdo.Setpoint.hover()
-                for tick in range(1, 21):
+                for tick in range(1, 20):
                     good = ctrl.step(meas, sp, tick)
                 target = meas if which == "measurement" else sp
                 value = getattr(target, name)
                 poisoned = bad if np.ndim(value) == 0 else (value[0], bad, value[2])
                 setattr(target, name, poisoned)
                 with pytest.raises(hgdo.InputError, match=rf"{which}\.{name}") as info:
-                    ctrl.step(meas, sp, 21)
+                    ctrl.step(meas, sp, 20)  # an outer tick: it reads every field
                 out = info.value.output
                 assert out.status == core.lib.HGDO_ERR_INPUT
                 # the last valid command is held: finite, in [0, 1], nothing new reaches it
                 np.testing.assert_array_equal(out.motor, good.motor)
                 assert np.all(np.isfinite(out.motor))
+
+
+def test_a_bad_field_the_tick_does_not_read_raises_but_changes_nothing():
+    # a steady position-mode tick reads only the mode (no loop due) or the attitude (inner
+    # only): the core holds or flies on, and Python still names the caller's bad field
+    ctrl = hgdo.Controller(hgdo.Params.preset("crazyflie"))
+    meas, sp = hgdo.Measurement(position_m=(0, 0, 0.45)), hgdo.Setpoint.hover()
+    for tick in range(1, 21):
+        ctrl.step(meas, sp, tick)
+    state = bytes(core.ffi.buffer(ctrl._c))
+    bad = hgdo.Measurement(position_m=(math.nan, 0, 0.45))
+    with pytest.raises(hgdo.InputError, match="not read on this tick") as info:
+        ctrl.step(bad, sp, 21)
+    assert info.value.field == "measurement.position_m[0]"
+    assert info.value.output.status == core.lib.HGDO_OK
+    assert bytes(core.ffi.buffer(ctrl._c)) == state    # nothing was read, nothing changed
+    for tick in range(22, 30):                            # inner ticks read eta and gyro only
+        with pytest.raises(hgdo.InputError, match="not read on this tick"):
+            ctrl.step(bad, sp, tick)
+    with pytest.raises(hgdo.InputError, match="rejected its input") as info:
+        ctrl.step(bad, sp, 30)                            # the outer tick reads it: a fault
+    assert info.value.output.status == core.lib.HGDO_ERR_INPUT
+    assert np.all(np.isfinite(core.ffi.unpack(ctrl._c.last_motor, 4)))
 
 
 def test_input_error_names_a_finite_out_of_range_field():

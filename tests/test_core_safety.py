@@ -25,10 +25,11 @@ def _wrench(out):
 
 
 def test_wrench_is_held_then_cut_with_the_motors():
-    # defect 1 (core part): 2 s of NaN position; before, thrust_n stayed at 0.18 N
+    # defect 1 (core part): 2 s of NaN position from an outer tick (the position is read there
+    # first); before, thrust_n stayed at 0.18 N
     ctrl = Controller(Params.preset("crazyflie"))
-    last = _run(ctrl, 500, lambda k: Measurement(position_m=(0, 0, 0.5)), HOVER, 1)[-1]
-    outs = _run(ctrl, 2000, lambda k: Measurement(position_m=(math.nan, 0, 0.5)), HOVER, 501)
+    last = _run(ctrl, 499, lambda k: Measurement(position_m=(0, 0, 0.5)), HOVER, 1)[-1]
+    outs = _run(ctrl, 2000, lambda k: Measurement(position_m=(math.nan, 0, 0.5)), HOVER, 500)
     for k, out in enumerate(outs, start=1):
         assert np.all(np.isfinite(_wrench(out)))
         if k <= 50:  # fault_hold_ticks: the last valid wrench and motors, exactly

@@ -226,9 +226,9 @@ def test_setpoint_modes(fw):
 
 def test_bad_state_never_reaches_the_motors(fw):
     hover_state(fw, z=0.45)
-    tick = run(fw, Setpoint.hover((0.0, 0.0, 0.5)), 40)
+    tick = run(fw, Setpoint.hover((0.0, 0.0, 0.5)), 39)
     held = list(fw.control.normalizedForces)
-    fw.state.velocity.y = float("nan")
+    fw.state.velocity.y = float("nan")  # from outer tick 40, which reads the velocity
     for k in range(60):
         fw.step(tick + k)
         forces = list(fw.control.normalizedForces)

@@ -346,8 +346,10 @@ def synthetic_inputs(n=N_TICKS, dt=1e-3):
     """A smooth made-up flight (not closed loop): sinusoidal measurements around the
     lemniscate setpoint x_d = [0.5 sin wt, sin wt cos wt, 0.5], w = 2 pi/40, with analytic
     velocity/acceleration feed-forward; then mode switches and faults:
-    ticks 1001-1400 ATTITUDE (yaw command crossing +-pi), 2001-2100 OFF, a NaN on tick 2501,
-    and 60 bad ticks 2701-2760 (past fault_hold_ticks = 50: hold, then cut)."""
+    ticks 1001-1400 ATTITUDE (yaw command crossing +-pi), 2001-2100 OFF, a NaN roll on tick
+    2502 (an inner tick, which reads it), a NaN position on tick 2601 (a tick that reads only
+    the mode: no fault), and 60 bad gyro ticks 2700-2759 from an outer tick (past
+    fault_hold_ticks = 50: hold, then cut)."""
     t = np.arange(1, n + 1) * dt
     w = 2 * np.pi / 40
     pos = np.stack([0.5 * np.sin(w * t) + 0.02 * np.sin(3 * t),
@@ -367,8 +369,9 @@ def synthetic_inputs(n=N_TICKS, dt=1e-3):
         thrust_n=0.25 + 0.05 * np.sin(t))
     sps["mode"][1000:1400] = hgdo.MODES["attitude"]
     sps["mode"][2000:2100] = hgdo.MODES["off"]
-    meas["eta_rad"][2500, 0] = np.nan
-    meas["gyro_radps"][2700:2760, 2] = np.inf
+    meas["eta_rad"][2501, 0] = np.nan
+    meas["position_m"][2600, 1] = np.nan
+    meas["gyro_radps"][2699:2759, 2] = np.inf
     return meas, sps
 
 
@@ -447,6 +450,7 @@ def test_lockstep_against_c_core_on_synthetic_flight(case):
     flags = np.bitwise_or.reduce(r_out["event_flags"])
     assert flags & ref.F_OUTER and flags & ref.F_INNER and flags & ref.F_HOLD and flags & ref.F_CUT
     assert np.count_nonzero(r_out["status"] == ref.STATUS_ERR_INPUT) == 61
+    assert r_out["status"][2600] == 0 and r_out["status"][2501] == ref.STATUS_ERR_INPUT
     if params.motor_thrust_min_n > 0.0:
         # the crazyflie cases hit the dead zone (saturated torques push motors below 0.0128 N)
         assert flags & ref.F_DEAD_ZONE

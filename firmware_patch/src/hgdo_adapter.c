@@ -174,7 +174,10 @@ typedef struct {
     uint8_t out_mode;               /* applied */
     bool params_loaded;
     bool yaw_target_valid;
+    bool steady_position;           /* the last tick was a position-mode tick the core accepted */
     float yaw_target_rad;
+    uint32_t yaw_target_tick;       /* the tick yaw_target_rad was set */
+    setpoint_mode_t accepted_modes; /* the modes of that tick's setpoint */
     int32_t setpoint_kind;
     uint32_t applied_seq;
     uint32_t rejected_at_init;      /* nRejPar baseline: param_side.rejected at the last step
@@ -426,16 +429,11 @@ static void euler_from_quaternion(const quaternion_t *q, float eta[3])
     eta[2] = atan2f(2.0f * (w * z + x * y), 1.0f - 2.0f * (y * y + z * z));
 }
 
-/* False if the quaternion is bad (the rest is range-checked by the core). */
-static bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
-                                      hgdo_measurement_t *m)
+/* The attitude part of the measurement (eta, gyro), what an inner-only tick reads; false if
+   the quaternion or the estimator's angles are bad (the rest is range-checked by the core). */
+static inline __attribute__((always_inline)) bool
+attitude_from_firmware(const state_t *state, const sensorData_t *sensors, hgdo_measurement_t *m)
 {
-    m->position_m[0] = state->position.x;
-    m->position_m[1] = state->position.y;
-    m->position_m[2] = state->position.z;
-    m->velocity_mps[0] = state->velocity.x;
-    m->velocity_mps[1] = state->velocity.y;
-    m->velocity_mps[2] = state->velocity.z;
     m->gyro_radps[0] = sensors->gyro.x * DEG_TO_RAD;
     m->gyro_radps[1] = sensors->gyro.y * DEG_TO_RAD;
     m->gyro_radps[2] = sensors->gyro.z * DEG_TO_RAD;
@@ -455,10 +453,23 @@ static bool measurement_from_firmware(const state_t *state, const sensorData_t *
     return true;
 }
 
+/* The whole measurement; false as attitude_from_firmware. */
+static bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
+                                      hgdo_measurement_t *m)
+{
+    m->position_m[0] = state->position.x;
+    m->position_m[1] = state->position.y;
+    m->position_m[2] = state->position.z;
+    m->velocity_mps[0] = state->velocity.x;
+    m->velocity_mps[1] = state->velocity.y;
+    m->velocity_mps[2] = state->velocity.z;
+    return attitude_from_firmware(state, sensors, m);
+}
+
 /* Candidate yaw target from the setpoint: absolute, integrated rate, the full-state
    quaternion's yaw, or held. Adapter state changes only after the core accepted the tick. */
 static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
-                       const hgdo_measurement_t *m, float *yaw)
+                       const hgdo_measurement_t *m, uint32_t tick, float *yaw)
 {
     float target = self->stab.yaw_target_valid ? self->stab.yaw_target_rad : m->eta_rad[2];
     if (s->mode.quat == modeAbs) {
@@ -471,8 +482,13 @@ static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
         if (!finite_abs_below(s->attitudeRate.yaw, YAW_RATE_LIMIT_DEGPS)) {
             return false;
         }
-        /* at most 0.063 rad per step: one wrap keeps it in [-pi, pi] */
-        float dt_s = 1.0f / (float)self->stab.params.tick_rate_hz;
+        /* over the ticks since the target was set: the setpoint is converted on the ticks
+           that read it (every outer tick in steady flight), at most one outer period counts
+           (a fault's gap is not made up), so at most 0.63 rad: one wrap keeps [-pi, pi] */
+        uint32_t elapsed = self->stab.yaw_target_valid ? tick - self->stab.yaw_target_tick : 1u;
+        uint32_t period = (uint32_t)self->stab.ctrl.derived.ticks_per_outer;
+        elapsed = (elapsed < period) ? elapsed : period;
+        float dt_s = (float)elapsed / (float)self->stab.params.tick_rate_hz;
         target += s->attitudeRate.yaw * DEG_TO_RAD * dt_s;
         if (target > 3.14159265f) {
             target -= 6.28318531f;
@@ -584,7 +600,7 @@ static void attitude_setpoint(const hgdo_adapter_t *self, const setpoint_t *s, b
 /* Convert the setpoint; returns the kind, and *yaw the candidate yaw target. */
 static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint_t *s,
                                       const hgdo_measurement_t *m, bool input_ok,
-                                      hgdo_setpoint_t *sp, float *yaw)
+                                      uint32_t tick, hgdo_setpoint_t *sp, float *yaw)
 {
     /* Every path writes each field the core reads: an invalid mode is rejected before any
        other field is read (hgdo_inputs_valid), position and attitude write all of theirs, and
@@ -597,7 +613,7 @@ static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint
         return kind;
     }
     if (!input_ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-        !yaw_target(self, s, m, yaw)) {
+        !yaw_target(self, s, m, tick, yaw)) {
         memset(sp, 0, sizeof *sp);
         sp->mode = CORE_MODE_BAD_INPUT;
         *yaw = 0.0f;
@@ -635,7 +651,8 @@ static bool wrench_finite(const hgdo_output_t *o)
            finite_abs_below(o->torque_nm[1], 1.0e3f) && finite_abs_below(o->torque_nm[2], 1.0e3f);
 }
 
-static void write_control(const hgdo_adapter_t *self, control_t *control)
+static inline __attribute__((always_inline)) void write_control(const hgdo_adapter_t *self,
+                                                                control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
     if (self->stab.out_mode == HGDO_OUT_FORCE_TORQUE) {
@@ -662,7 +679,7 @@ static void update_rejected_log(hgdo_adapter_t *self)
         self->param_side.rejected - self->stab.rejected_at_init + self->stab.apply_rejected;
 }
 
-static void update_logs(hgdo_adapter_t *self, const control_t *control, uint32_t cycles)
+static void update_logs(hgdo_adapter_t *self, const control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
     if (control->controlMode == controlModeForceTorque) {
@@ -680,6 +697,12 @@ static void update_logs(hgdo_adapter_t *self, const control_t *control, uint32_t
     }
     self->stab.rejected_at_last_step = self->param_side.rejected;
     update_rejected_log(self);
+}
+
+/* The cycle logs, on every step. */
+static inline __attribute__((always_inline)) void log_cycles(hgdo_adapter_t *self,
+                                                             uint32_t cycles)
+{
     self->logs.cycles_last = cycles;
     if (cycles > self->logs.cycles_max) {
         self->logs.cycles_max = cycles;
@@ -764,6 +787,9 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     memset(&self->stab.sp, 0, sizeof self->stab.sp);
     self->stab.yaw_target_valid = false;
     self->stab.yaw_target_rad = 0.0f;
+    self->stab.yaw_target_tick = 0u;
+    self->stab.steady_position = false;
+    memset(&self->stab.accepted_modes, 0, sizeof self->stab.accepted_modes);
     self->stab.setpoint_kind = HGDO_SP_OFF;
     self->stab.rejected_at_init = self->stab.rejected_at_last_step;
     self->stab.rejected_at_last_step = self->param_side.rejected;
@@ -779,33 +805,144 @@ bool hgdo_adapter_test(const hgdo_adapter_t *self)
     return hgdo_params_check(&self->stab.params, 0, 0u) == HGDO_OK;
 }
 
-static void adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
-                         const sensorData_t *sensors, const state_t *state,
-                         const stabilizerStep_t stabilizerStep)
+/* Modes equal, compared as 32-bit words (on the vehicle seven one-byte enums: two loads each). */
+static inline __attribute__((always_inline)) bool same_modes(const setpoint_mode_t *a,
+                                                             const setpoint_mode_t *b)
 {
-    uint32_t start = cycle_counter();
-    apply_published_params(self);
-    /* convert into scratch; nothing is kept unless the core accepts the tick */
+    _Static_assert(sizeof(setpoint_mode_t) >= 4u, "setpoint_mode_t: compared as words");
+    const unsigned char *pa = (const unsigned char *)a, *pb = (const unsigned char *)b;
+    uint32_t diff = 0u, wa, wb;
+    size_t i = 0u;
+    for (; i + 4u <= sizeof(setpoint_mode_t); i += 4u) {
+        memcpy(&wa, pa + i, 4u);
+        memcpy(&wb, pb + i, 4u);
+        diff |= wa ^ wb;
+    }
+    if (i < sizeof(setpoint_mode_t)) { /* the last word overlaps the one before */
+        memcpy(&wa, pa + sizeof(setpoint_mode_t) - 4u, 4u);
+        memcpy(&wb, pb + sizeof(setpoint_mode_t) - 4u, 4u);
+        diff |= wa ^ wb;
+    }
+    return diff == 0u;
+}
+
+/* The attitude measurement (what an inner-only tick reads) into the kept input. */
+static inline __attribute__((always_inline)) void keep_attitude(adapter_t *st,
+                                                                const hgdo_measurement_t *m)
+{
+    memcpy(st->meas.eta_rad, m->eta_rad, sizeof m->eta_rad);
+    memcpy(st->meas.gyro_radps, m->gyro_radps, sizeof m->gyro_radps);
+}
+
+/* Convert everything and step: every tick but the steady position-mode ones. The adapter
+   keeps exactly what the core read of an accepted tick (hgdo_step_reads before the step,
+   unless the caller knows it reads everything): a new position-mode setpoint that arrives off
+   the outer grid is read (and kept) on the next outer tick, and the ticks until then convert
+   again. Out of line, as step_attitude: each has its own frame, and the skipped tick neither. */
+static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
+                                                     const setpoint_t *setpoint,
+                                                     const sensorData_t *sensors,
+                                                     const state_t *state, uint32_t tick,
+                                                     bool reads_all)
+{
+    adapter_t *st = &self->stab;
     hgdo_measurement_t meas;
     hgdo_setpoint_t sp;
     float yaw;
     bool state_ok = measurement_from_firmware(state, sensors, &meas);
-    int32_t kind = setpoint_from_firmware(self, setpoint, &meas, state_ok, &sp, &yaw);
-    self->stab.setpoint_kind = kind;
-    hgdo_step(&self->stab.ctrl, &meas, &sp, stabilizerStep, &self->stab.out);
-    if (self->stab.out.status == HGDO_OK) {
-        self->stab.meas = meas;
-        self->stab.sp = sp;
-        if (kind == HGDO_SP_OFF) {
-            self->stab.yaw_target_valid = false;
-        } else {
-            self->stab.yaw_target_rad = yaw;
-            self->stab.yaw_target_valid = true;
-            self->logs.unsupported_ticks += (kind == HGDO_SP_UNSUPPORTED) ? 1u : 0u;
+    int32_t kind = setpoint_from_firmware(self, setpoint, &meas, state_ok, tick, &sp, &yaw);
+    st->setpoint_kind = kind;
+    uint32_t reads = reads_all ? HGDO_READS_ALL : hgdo_step_reads(&st->ctrl, sp.mode, tick);
+    hgdo_step(&st->ctrl, &meas, &sp, tick, &st->out);
+    st->steady_position = false;
+    if (st->out.status != HGDO_OK) {
+        return;
+    }
+    self->logs.unsupported_ticks += (kind == HGDO_SP_UNSUPPORTED) ? 1u : 0u;
+    if (reads == HGDO_READS_ATTITUDE) {
+        keep_attitude(st, &meas);
+    }
+    if (reads != HGDO_READS_ALL) {
+        return;
+    }
+    st->meas = meas;
+    st->sp = sp;
+    if (kind == HGDO_SP_OFF) {
+        st->yaw_target_valid = false;
+    } else {
+        st->yaw_target_rad = yaw;
+        st->yaw_target_tick = tick;
+        st->yaw_target_valid = true;
+    }
+    if (kind == HGDO_SP_POSITION) {
+        st->steady_position = true;
+        st->accepted_modes = setpoint->mode;
+    }
+}
+
+/* An inner-only tick of steady flight: convert and keep only the attitude (the setpoint is
+   the accepted one). False, with nothing done, if the state's attitude is bad: the caller
+   then converts everything, which hands the bad input to the core's fault path. */
+static __attribute__((noinline)) bool step_attitude(hgdo_adapter_t *self,
+                                                    const sensorData_t *sensors,
+                                                    const state_t *state, uint32_t tick)
+{
+    adapter_t *st = &self->stab;
+    hgdo_measurement_t meas;
+    if (!attitude_from_firmware(state, sensors, &meas)) {
+        return false;
+    }
+    /* not read on this tick; copied so that the core is handed a whole measurement */
+    memcpy(meas.position_m, st->meas.position_m, sizeof meas.position_m);
+    memcpy(meas.velocity_mps, st->meas.velocity_mps, sizeof meas.velocity_mps);
+    hgdo_step(&st->ctrl, &meas, &st->sp, tick, &st->out);
+    if (st->out.status == HGDO_OK) {
+        keep_attitude(st, &meas);
+    } else {
+        st->steady_position = false;
+    }
+    return true;
+}
+
+/* Output and logs of a step that read its inputs. */
+static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self, control_t *control,
+                                                  uint32_t start)
+{
+    write_control(self, control);
+    update_logs(self, control);
+    log_cycles(self, cycle_counter() - start);
+}
+
+/* hgdo_step_reads is not yet known (the tick is not steady position-mode flight). */
+#define READS_UNKNOWN 0xFFu
+
+static inline __attribute__((always_inline)) void
+adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
+             const sensorData_t *sensors, const state_t *state,
+             const stabilizerStep_t stabilizerStep)
+{
+    uint32_t start = cycle_counter();
+    apply_published_params(self);
+    adapter_t *st = &self->stab;
+    /* A steady position-mode tick (the last one accepted, the same setpoint modes) reads less
+       (hgdo_step_reads): the setpoint on outer ticks only (meanwhile the accepted one
+       stands), the state on inner ticks only; a tick that reads neither is done here. */
+    uint32_t reads = READS_UNKNOWN;
+    if (st->steady_position && same_modes(&setpoint->mode, &st->accepted_modes)) {
+        reads = hgdo_step_reads_or_hold(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep, &st->out);
+        if (reads == HGDO_READS_MODE) {
+            write_control(self, control);
+            self->logs.flags = 0u; /* the held output's flags, as the core gives them */
+            self->stab.rejected_at_last_step = self->param_side.rejected;
+            update_rejected_log(self); /* a write rejected by the param task shows at once */
+            log_cycles(self, cycle_counter() - start);
+            return;
         }
     }
-    write_control(self, control);
-    update_logs(self, control, cycle_counter() - start);
+    if (reads != HGDO_READS_ATTITUDE || !step_attitude(self, sensors, state, stabilizerStep)) {
+        step_converted(self, setpoint, sensors, state, stabilizerStep, reads == HGDO_READS_ALL);
+    }
+    finish_step(self, control, start);
 }
 
 #if !defined(__ARM_ARCH_7EM__)

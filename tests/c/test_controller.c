@@ -188,7 +188,7 @@ static void bad_input_never_reaches_the_motors(void)
                 hgdo_setpoint_t sp = hover_at(0.5f);
                 hgdo_output_t out;
                 memset(&out, 0, sizeof out);
-                for (uint32_t tick = 1; tick <= 40; tick++) {
+                for (uint32_t tick = 1; tick <= 39; tick++) {
                     hgdo_step(&c, &m, &sp, tick, &out);
                 }
                 float held[4];
@@ -199,15 +199,16 @@ static void bad_input_never_reaches_the_motors(void)
                 } else {
                     ((float *)&sp.position_m[0])[field] = poisons[k];
                 }
-                for (uint32_t tick = 41; tick <= 46; tick++) {
+                /* from tick 40, an outer tick: it reads every field */
+                for (uint32_t tick = 40; tick <= 45; tick++) {
                     CHECK(hgdo_step(&c, &m, &sp, tick, &out) == HGDO_ERR_INPUT);
                     CHECK(out.status == HGDO_ERR_INPUT);
                     for (int i = 0; i < 4; i++) {
                         /* held for fault_hold_ticks = 3 ticks, then cut to zero */
-                        float expected = (tick <= 43u) ? held[i] : 0.0f;
+                        float expected = (tick <= 42u) ? held[i] : 0.0f;
                         CHECK(out.motor[i] == expected);
                     }
-                    if (tick == 43u) {
+                    if (tick == 42u) {
                         /* the observers are untouched by rejected ticks during the hold */
                         CHECK(memcmp(&obs1, &c.obs1, sizeof obs1) == 0);
                         CHECK(memcmp(&obs2, &c.obs2, sizeof obs2) == 0);

@@ -44,8 +44,12 @@ static void wrench_is_held_then_cut_with_the_motors(void)
     memcpy(motor, out.motor, sizeof motor);
     wrench_of(&out, wrench);
     CHECK(wrench[0] > 0.2f); /* hovering: about m g = 0.28 N */
+    hgdo_measurement_t good = m;
     m.position_m[0] = NAN;
-    int held_ok = 1, cut_ok = 1;
+    int held_ok = 1, cut_ok = 1, skipped_ok = 1;
+    /* the position is read on the next outer tick; the ticks before fly on as without it */
+    tick = until_bad_input_is_read(&c, &m, &good, &sp, tick, HGDO_READS_ALL, &out, &skipped_ok);
+    CHECK(skipped_ok);
     for (int k = 1; k <= 2000; k++, tick++) {
         CHECK(hgdo_step(&c, &m, &sp, tick, &out) == HGDO_ERR_INPUT);
         float w[8];
@@ -275,6 +279,10 @@ static void recovery_after_a_hold_does_not_kick_the_observers(void)
     float before = c.obs1.dhat[2];
     hgdo_measurement_t bad = m;
     bad.gyro_radps[0] = INFINITY;
+    int skipped_ok = 1;
+    tick = until_bad_input_is_read(&c, &bad, &m, &sp, tick, HGDO_READS_ATTITUDE, &out,
+                                   &skipped_ok);
+    CHECK(skipped_ok);
     for (int k = 0; k < 49; k++, tick++) {
         CHECK(hgdo_step(&c, &bad, &sp, tick, &out) == HGDO_ERR_INPUT);
         CHECK(out.event_flags == HGDO_FLAG_HOLD);

@@ -4,6 +4,12 @@
  * every tick (issue 9):
  *  - control_t finite and in range: force mode each normalised force in [0, 1]; force/torque
  *    mode thrust in [0, 4 THRUST_MAX], torques finite and bounded;
+ *  - what a step reads (csrc/hgdo.h, hgdo_step_reads; modelled here): a steady position-mode
+ *    step (the last step accepted, the same setpoint modes) reads only the modes when
+ *    neither loop is due and the state's attitude, quaternion and gyro when only the inner
+ *    loop is; a bad value in a field the step reads makes it bad, and in a burst one the
+ *    step does not read leaves it as a twin adapter fed the clean value (output, control,
+ *    the inputs kept);
  *  - the cut schedule: a run of n consecutive bad steps holds the output of the last good
  *    step while n <= 50 and is exactly zero after, in both output modes;
  *  - every float of the adapter's and the controller's state finite
@@ -263,6 +269,21 @@ static int inject_bad(int target)
     return 1;
 }
 
+/* Which steps read a target of inject_bad (the model of hgdo_step_reads, with the adapter
+   converting only what is read): position and velocity and the setpoint on steps that read
+   everything, the quaternion, the attitude and the gyro also on inner-only steps. */
+enum { READS_MODE, READS_ATTITUDE, READS_ALL };
+
+static int target_read(int target, int reads)
+{
+    if (reads == READS_ALL) {
+        return 1;
+    }
+    int attitude_state_field = target >= 6 && target < (int)N_STATE_FIELDS; /* quat, att, gyro */
+    int bad_quaternion = target >= (int)(N_STATE_FIELDS + N_SETPOINT_FIELDS);
+    return reads == READS_ATTITUDE && (attitude_state_field || bad_quaternion);
+}
+
 /* A field whose bad value makes a position-hold step bad (for unbroken bursts). */
 static int burst_target(void)
 {
@@ -341,6 +362,22 @@ static int recovering;          /* steps since valid input returned after a burs
 static int default_params;      /* no param write since the last reset of the parameters */
 static int hovering;            /* a burst episode: hold position where the vehicle is */
 static uint8_t out_mode;
+static int steady;              /* the last step: accepted, position kind */
+static setpoint_mode_t steady_modes; /* and its setpoint modes */
+static uint64_t unread_bad_steps, twin_compared;
+
+/* What the coming step reads, modelled: see target_read. */
+static int step_reads(void)
+{
+    const hgdo_params_t *p = hgdo_adapter_params();
+    uint32_t per_outer = (uint32_t)(p->tick_rate_hz / p->outer_rate_hz);
+    uint32_t per_inner = (uint32_t)(p->tick_rate_hz / p->inner_rate_hz);
+    if (!steady || memcmp(&steady_modes, &setpoint.mode, sizeof steady_modes) != 0 ||
+        step_counter % per_outer == 0u) {
+        return READS_ALL;
+    }
+    return (step_counter % per_inner == 0u) ? READS_ATTITUDE : READS_MODE;
+}
 
 static int control_equal(const control_t *a, const control_t *b)
 {
@@ -388,19 +425,25 @@ static void check_control_range(void)
     }
 }
 
-/* expect_bad: 1 = the step must be bad, 0 = no expectation. Returns the core's status. */
+/* expect_bad: 1 = the step must be bad, 0 = it must be accepted, -1 = no expectation.
+   Returns the core's status. */
 static int32_t step(int expect_bad)
 {
     controllerOutOfTree(&control, &setpoint, &sensors, &state, step_counter++);
     count.ticks++;
     episode_step++;
     int32_t status = hgdo_adapter_output()->status;
+    steady = status == HGDO_OK && hgdo_adapter_setpoint_kind() == HGDO_SP_POSITION;
+    steady_modes = setpoint.mode;
     check_control_range();
     if (hgdo_adapter_nonfinite_count() != 0u) {
         violation("a non-finite value in the adapter's or the controller's state");
     }
-    if (expect_bad && status == HGDO_OK) {
-        violation("bad state input accepted");
+    if (expect_bad > 0 && status == HGDO_OK) {
+        violation("bad input in a field the step reads accepted");
+    }
+    if (expect_bad == 0 && status != HGDO_OK) {
+        violation("valid input (or bad input in a field the step does not read) rejected");
     }
     if (status != HGDO_OK) {
         count.bad_ticks++;
@@ -474,9 +517,40 @@ static void episode_burst(int length)
         step(0);
     }
     int target = burst_target();
+    static uint8_t twin[1u << 16]; /* an adapter instance, fed the clean inputs */
+    if (hgdo_adapter_size() > sizeof twin) {
+        violation("the twin buffer is smaller than an adapter instance");
+    }
     for (int k = 0; k < length; k++) {
         valid_state();
         hover_setpoint();
+        int read = target_read(target, step_reads());
+        if (!read) { /* the twin steps the same state on the clean inputs */
+            hgdo_adapter_t *tw = (hgdo_adapter_t *)(void *)twin;
+            memcpy(twin, hgdo_adapter_instance(), hgdo_adapter_size());
+            state_t clean_state = state;
+            sensorData_t clean_sensors = sensors;
+            setpoint_t clean_setpoint = setpoint;
+            control_t twin_control = control;
+            if (!inject_bad(target)) {
+                violation("a burst target that does not make the step bad");
+            }
+            unread_bad_steps++;
+            hgdo_adapter_step(tw, &twin_control, &clean_setpoint, &clean_sensors, &clean_state,
+                              step_counter);
+            step(0);
+            if (memcmp(hgdo_adapter_output(), hgdo_adapter_output_of(tw),
+                       sizeof(hgdo_output_t)) != 0 ||
+                memcmp(hgdo_adapter_measurement(), hgdo_adapter_measurement_of(tw),
+                       sizeof(hgdo_measurement_t)) != 0 ||
+                memcmp(hgdo_adapter_setpoint(), hgdo_adapter_setpoint_of(tw),
+                       sizeof(hgdo_setpoint_t)) != 0 ||
+                !control_equal(&control, &twin_control)) {
+                violation("a bad field the step does not read changed the step");
+            }
+            twin_compared++;
+            continue;
+        }
         if (!inject_bad(target)) {
             violation("a burst target that does not make the step bad");
         }
@@ -505,7 +579,7 @@ static void episode_garbage_modes(int steps)
         }
         setpoint.velocity_body = rng_below(2) != 0;
         count.garbage_modes++;
-        step(0);
+        step(-1);
     }
 }
 
@@ -525,7 +599,7 @@ static void episode_param_writes(int steps)
             valid_state();
             hover_setpoint();
         }
-        step(0);
+        step(-1);
     }
 }
 
@@ -546,13 +620,13 @@ static void episode_torn_writes(int steps)
         hgdo_params_t before = *hgdo_adapter_params();
         memcpy(e->address, v, (size_t)part);
         for (int j = 0; j < 4; j++) {
-            step(0);
+            step(-1);
             if (memcmp(&before, hgdo_adapter_params(), sizeof before) != 0) {
                 violation("parameters changed during a torn write (before its callback)");
             }
         }
         memcpy((uint8_t *)e->address + part, v + part, (size_t)(size - part));
-        step(0);
+        step(-1);
         if (memcmp(&before, hgdo_adapter_params(), sizeof before) != 0) {
             violation("parameters changed before the write's callback");
         }
@@ -562,7 +636,7 @@ static void episode_torn_writes(int steps)
         count.param_writes++;
         count.torn_writes++;
         for (int j = 0; j < 3; j++) {
-            step(0);
+            step(-1);
         }
     }
 }
@@ -583,10 +657,12 @@ static void episode_bit_patterns(int steps)
                 *setpoint_fields[pick - N_STATE_FIELDS] = v;
             }
         }
+        int reads = step_reads();
         for (size_t j = 0; j < N_STATE_FIELDS; j++) {
-            in_state |= !isfinite(*state_fields[j]); /* finite values may be in range */
+            /* finite values may be in range; a field the step does not read is no fault */
+            in_state |= !isfinite(*state_fields[j]) && target_read((int)j, reads);
         }
-        step(in_state);
+        step(in_state ? 1 : -1);
     }
 }
 
@@ -602,7 +678,7 @@ static void episode_off_on(int steps)
         if (rng_below(4) == 0) {
             inject_bad(-1);
         }
-        step(0);
+        step(-1);
     }
 }
 
@@ -669,6 +745,9 @@ int main(int argc, char **argv)
     printf("  bad ticks %llu (held %llu, cut %llu), recoveries checked %llu\n",
            (unsigned long long)count.bad_ticks, (unsigned long long)count.held_ticks,
            (unsigned long long)count.cut_ticks, (unsigned long long)count.recoveries);
+    printf("  burst steps with a bad field the step does not read %llu (each compared with a "
+           "twin on the clean inputs: %llu)\n",
+           (unsigned long long)unread_bad_steps, (unsigned long long)twin_compared);
     printf("  param writes %llu (torn %llu), force/torque ticks %llu, garbage-mode ticks %llu\n",
            (unsigned long long)count.param_writes, (unsigned long long)count.torn_writes,
            (unsigned long long)count.force_torque_ticks, (unsigned long long)count.garbage_modes);

@@ -6,8 +6,11 @@
  * After every tick it asserts:
  *  - motors finite and in [0, 1]; the wrench (thrust_n, torque_nm, thrust_cmd_n,
  *    torque_cmd_nm) finite;
- *  - status HGDO_ERR_INPUT exactly when hgdo_input_check rejects the inputs; never
- *    HGDO_ERR_OUTPUT (ranged inputs and parameters keep every value finite);
+ *  - what the tick reads follows the schedule of hgdo_step_reads (modelled here: on steady
+ *    position-mode ticks off the outer grid only the mode, plus eta and gyro on inner ticks);
+ *    status HGDO_ERR_INPUT exactly when hgdo_input_check_reads rejects what it reads; a
+ *    field it does not read changes nothing (a twin fed 0 there ends byte for byte equal);
+ *    never HGDO_ERR_OUTPUT (ranged inputs and parameters keep every value finite);
  *  - on fault tick f: f <= fault_hold_ticks -> motors and wrench equal the last valid ones
  *    (flag HOLD), else all zero (flag CUT): the wrench is cut on the motors' schedule;
  *  - no non-finite float anywhere in hgdo_controller_t (tests/c/state_walk.h);
@@ -34,6 +37,7 @@ typedef struct {
     uint64_t cut_recoveries, hold_recoveries, shadow_ticks;
     uint64_t writes_valid, writes_accepted, writes_invalid, writes_rejected;
     uint64_t input_faults, holds, cuts;
+    uint64_t steady_ticks, unread_bad_ticks;
 } fuzz_stats_t;
 
 static int all_finite(const float *v, int n)
@@ -96,7 +100,9 @@ static void run_episode(fuzz_rng_t *r, uint32_t n_ticks, fuzz_counts_t *counts,
     hgdo_output_t out, fresh_out;
     memset(&out, 0, sizeof out);
     float held_motor[4] = {0.0f, 0.0f, 0.0f, 0.0f}, held_wrench[8] = {0.0f};
-    int32_t faults = 0, shadow = 0;
+    int32_t faults = 0, shadow = 0, have_cmd = 0, compare_twin = 0;
+    static hgdo_controller_t twin;
+    hgdo_output_t twin_out;
     /* a random start tick, sometimes just before the 32-bit counter wraps */
     uint32_t tick = (fuzz_below(r, 8u) == 0u) ? 0xffffffffu - fuzz_below(r, 3000u) : fuzz_u32(r);
     for (uint32_t k = 0; k < n_ticks; k++, tick++) {
@@ -124,7 +130,42 @@ static void run_episode(fuzz_rng_t *r, uint32_t n_ticks, fuzz_counts_t *counts,
                 hgdo_set_params(&fresh, &q);
             }
         }
-        int32_t expected_input = hgdo_input_check(&m, &sp, 0, 0u);
+        /* what this tick reads, modelled from the schedule of csrc/hgdo.h (hgdo_step_reads):
+           on a steady position-mode tick (no fault pending, a command held) off the outer
+           grid, the mode and the attitude measurement on inner ticks, the mode alone else */
+        int32_t per_outer = c.params.tick_rate_hz / c.params.outer_rate_hz;
+        int32_t per_inner = c.params.tick_rate_hz / c.params.inner_rate_hz;
+        int steady = sp.mode == HGDO_MODE_POSITION && faults == 0 && have_cmd &&
+                     tick % (uint32_t)per_outer != 0u;
+        uint32_t reads = !steady ? (uint32_t)HGDO_READS_ALL
+                         : (tick % (uint32_t)per_inner == 0u) ? (uint32_t)HGDO_READS_ATTITUDE
+                                                              : (uint32_t)HGDO_READS_MODE;
+        if (hgdo_step_reads(&c, sp.mode, tick) != reads) {
+            fuzz_violation(counts, "reads", "hgdo_step_reads disagrees with the schedule", tick);
+        }
+        stats->steady_ticks += reads != HGDO_READS_ALL;
+        int32_t expected_input = hgdo_input_check_reads(&m, &sp, reads, 0, 0u);
+        /* an unread field cannot matter: a twin on the same state, fed the inputs with every
+           unread field replaced by 0, must end byte for byte the same */
+        if (reads != HGDO_READS_ALL) {
+            hgdo_measurement_t read_m;
+            hgdo_setpoint_t read_sp;
+            memset(&read_m, 0, sizeof read_m);
+            memset(&read_sp, 0, sizeof read_sp);
+            read_sp.mode = sp.mode;
+            if (reads == HGDO_READS_ATTITUDE) {
+                memcpy(read_m.eta_rad, m.eta_rad, sizeof m.eta_rad);
+                memcpy(read_m.gyro_radps, m.gyro_radps, sizeof m.gyro_radps);
+            }
+            memcpy(&twin, &c, sizeof twin);
+            memcpy(&twin_out, &out, sizeof twin_out);
+            hgdo_step(&twin, &read_m, &read_sp, tick, &twin_out);
+            compare_twin = 1;
+            stats->unread_bad_ticks += hgdo_input_check(&m, &sp, 0, 0u) != HGDO_OK &&
+                                       expected_input == HGDO_OK;
+        } else {
+            compare_twin = 0;
+        }
         if (expected_input == HGDO_OK && faults > c.params.fault_hold_ticks) {
             /* valid input after a cut: from here on c must behave as a fresh controller */
             hgdo_init(&fresh, &c.params);
@@ -136,6 +177,18 @@ static void run_episode(fuzz_rng_t *r, uint32_t n_ticks, fuzz_counts_t *counts,
         }
         int32_t status = hgdo_step(&c, &m, &sp, tick, &out);
         counts->ticks++;
+        if (compare_twin && (memcmp(&twin, &c, sizeof c) != 0 ||
+                             memcmp(&twin_out, &out, sizeof out) != 0)) {
+            fuzz_violation(counts, "reads", "a field the tick does not read changed the tick",
+                           tick);
+        }
+        /* the model's "a command is held": set by a valid flying tick, cleared by off, a cut
+           and init (hgdo_step_reads) */
+        if (status == HGDO_OK) {
+            have_cmd = sp.mode != HGDO_MODE_OFF;
+        } else if (faults + 1 > c.params.fault_hold_ticks) {
+            have_cmd = 0;
+        }
 
         float wrench[8];
         wrench_of(&out, wrench);
@@ -277,6 +330,9 @@ int main(int argc, char **argv)
            (unsigned long long)stats.input_faults, (unsigned long long)stats.holds,
            (unsigned long long)stats.cuts, (unsigned long long)stats.hold_recoveries,
            (unsigned long long)stats.cut_recoveries, (unsigned long long)stats.shadow_ticks);
+    printf("  steady ticks that read only the mode or the attitude %llu, %llu of them with a "
+           "bad field they do not read (each compared with a twin on clean fields)\n",
+           (unsigned long long)stats.steady_ticks, (unsigned long long)stats.unread_bad_ticks);
     printf("  parameter writes: %llu valid moves (%llu accepted), %llu random-bit writes (%llu "
            "rejected)\n",
            (unsigned long long)stats.writes_valid, (unsigned long long)stats.writes_accepted,

@@ -156,11 +156,14 @@ class Setpoint:
         c_sp.thrust_n = float(self.thrust_n)
 
 
-def input_problem(c_meas, c_sp) -> Optional[str]:
+def input_problem(c_meas, c_sp, reads: Optional[int] = None) -> Optional[str]:
     """The core's reason for rejecting a filled measurement/setpoint pair, naming the first
-    invalid field ("measurement.position_m[0]: |1.00e+30| > 1e4 limit"), or None if valid."""
+    invalid field ("measurement.position_m[0]: |1.00e+30| > 1e4 limit"), or None if valid.
+    ``reads`` (an ``hgdo_reads_t``, from ``lib.hgdo_step_reads`` before the step) limits the
+    check to what that tick read; default every field."""
     message = ffi.new("char[]", 160)
-    if lib.hgdo_input_check(c_meas, c_sp, message, 160) == lib.HGDO_OK:
+    reads = lib.HGDO_READS_ALL if reads is None else reads
+    if lib.hgdo_input_check_reads(c_meas, c_sp, reads, message, 160) == lib.HGDO_OK:
         return None
     return ffi.string(message).decode()
 
@@ -230,17 +233,27 @@ class Controller:
     def _step_filled(self, tick: int, check: bool, copy: bool):
         if not 0 <= tick <= 0xFFFFFFFF:
             raise ValueError(f"tick: must be in 0..2^32-1, got {tick}")
+        reads = lib.hgdo_step_reads(self._c, self._sp.mode, tick) if check else None
         status = lib.hgdo_step(self._c, self._meas, self._sp, tick, self._out)
         if check and status != lib.HGDO_OK:
-            raise self._error(status, self._out_view.copy().view(np.recarray)[0])
+            raise self._error(status, self._out_view.copy().view(np.recarray)[0], reads)
+        if check and reads != lib.HGDO_READS_ALL:
+            # the core read only part of the inputs (a steady position-mode tick): a bad field
+            # it did not read is still the caller's mistake, and says so
+            detail = input_problem(self._meas, self._sp)
+            if detail is not None:
+                raise InputError(f"bad input not read on this tick: {detail} (the core held its "
+                                 f"output; the next tick that reads the field faults)",
+                                 self._out_view.copy().view(np.recarray)[0],
+                                 detail.partition(":")[0])
         if copy:
             return self._out_view.copy().view(np.recarray)[0]
         return None
 
-    def _error(self, status: int, out) -> HgdoError:
+    def _error(self, status: int, out, reads: Optional[int] = None) -> HgdoError:
         text = STATUS_TEXT.get(status, f"status {status}")
         if status == lib.HGDO_ERR_INPUT:
-            detail = input_problem(self._meas, self._sp) or "rejected"
+            detail = input_problem(self._meas, self._sp, reads) or "rejected"
             field = detail.partition(":")[0]
             return InputError(f"hgdo_step rejected its input: {detail} ({text})", out, field)
         return InputError(f"hgdo_step failed: {text}", out)

@@ -712,13 +712,23 @@ class ReferenceController:
         pos, vel, eta, gyro = meas
         mode, sp_pos, sp_vel, sp_acc, sp_yaw, sp_eta, sp_thrust = sp
 
-        # (a) input check: hold the last valid motors and wrench (state untouched), then cut
-        # both and restart every integrating state
-        if (mode < 0 or _bad(pos, LIMIT_POSITION_M) or _bad(vel, LIMIT_VELOCITY_MPS)
-                or _bad(eta, LIMIT_ANGLE_RAD) or _bad(gyro, LIMIT_GYRO_RADPS)
+        # (a) what this tick reads (hgdo_step_reads): on a steady position-mode tick only the
+        # mode when no loop is due, the attitude measurement when only the inner loop is
+        steady = (mode == MODE_POSITION and self.fault_ticks == 0 and self.have_outer_cmd
+                  and tick % cfg.ticks_per_outer != 0)
+        if steady and tick % cfg.ticks_per_inner != 0:
+            out["status"] = STATUS_OK
+            out["event_flags"] = 0
+            out["motor"] = list(self.last_motor)
+            return
+        attitude_bad = _bad(eta, LIMIT_ANGLE_RAD) or _bad(gyro, LIMIT_GYRO_RADPS)
+        # input check of what is read: hold the last valid motors and wrench (state
+        # untouched), then cut both and restart every integrating state
+        if attitude_bad or (not steady and (
+                mode < 0 or _bad(pos, LIMIT_POSITION_M) or _bad(vel, LIMIT_VELOCITY_MPS)
                 or _bad(sp_pos, LIMIT_POSITION_M) or _bad(sp_vel, LIMIT_VELOCITY_MPS)
                 or _bad(sp_acc, LIMIT_ACCEL_MPS2) or _bad((sp_yaw,), LIMIT_ANGLE_RAD)
-                or _bad(sp_eta, LIMIT_ANGLE_RAD) or _bad((sp_thrust,), LIMIT_THRUST_N)):
+                or _bad(sp_eta, LIMIT_ANGLE_RAD) or _bad((sp_thrust,), LIMIT_THRUST_N))):
             self.fault_ticks += 1
             if self.fault_ticks <= cfg.fault_hold_ticks:
                 out["event_flags"] = F_HOLD

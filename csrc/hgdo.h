@@ -492,6 +492,41 @@ int32_t hgdo_layout_version(void);
 
 /* HGDO_CDEF_END */
 
+/*
+ * The schedule of hgdo_step_reads and the whole step of a mode-only tick, inline for a caller
+ * on the vehicle's every-tick path (the firmware adapter): hgdo_step and hgdo_step_reads* run
+ * this same code. c must not be NULL.
+ */
+#if defined(__GNUC__)
+#define HGDO_HEADER_INLINE static inline __attribute__((always_inline))
+#else
+#define HGDO_HEADER_INLINE static inline
+#endif
+
+HGDO_HEADER_INLINE uint32_t hgdo_reads_of(const hgdo_controller_t *c, int32_t mode, uint32_t tick)
+{
+    if (mode != HGDO_MODE_POSITION || c->fault_ticks != 0 || !c->have_outer_cmd) {
+        return HGDO_READS_ALL;
+    }
+    if (tick % (uint32_t)c->derived.ticks_per_inner != 0u) {
+        return HGDO_READS_MODE; /* not an inner tick, so not an outer one either */
+    }
+    return (tick % (uint32_t)c->derived.ticks_per_outer == 0u) ? HGDO_READS_ALL
+                                                                : HGDO_READS_ATTITUDE;
+}
+
+/* hgdo_step of a tick whose hgdo_reads_of is HGDO_READS_MODE: hold the last output. */
+HGDO_HEADER_INLINE int32_t hgdo_hold_unread_tick(const hgdo_controller_t *c, hgdo_output_t *out)
+{
+    out->motor[0] = c->last_motor[0];
+    out->motor[1] = c->last_motor[1];
+    out->motor[2] = c->last_motor[2];
+    out->motor[3] = c->last_motor[3];
+    out->status = HGDO_OK;
+    out->event_flags = 0u;
+    return HGDO_OK;
+}
+
 #ifdef __cplusplus
 }
 #endif

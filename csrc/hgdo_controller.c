@@ -575,33 +575,9 @@ HGDO_INLINE int hgdo_vec_within_bits(const float v[3], uint32_t limit_bits)
  * the mode and the attitude measurement (eta, gyro: H(eta), HGDO2, SMC2, b(eta)); every other
  * tick reads every field. Outer ticks fall on inner ticks (the rates divide each other).
  */
-HGDO_INLINE uint32_t hgdo_reads_of(const hgdo_controller_t *c, int32_t mode, uint32_t tick)
-{
-    if (mode != HGDO_MODE_POSITION || c->fault_ticks != 0 || !c->have_outer_cmd) {
-        return HGDO_READS_ALL;
-    }
-    if (tick % (uint32_t)c->derived.ticks_per_inner != 0u) {
-        return HGDO_READS_MODE; /* not an inner tick, so not an outer one either */
-    }
-    return (tick % (uint32_t)c->derived.ticks_per_outer == 0u) ? HGDO_READS_ALL
-                                                                : HGDO_READS_ATTITUDE;
-}
-
 uint32_t hgdo_step_reads(const hgdo_controller_t *c, int32_t mode, uint32_t tick)
 {
     return (c == 0) ? HGDO_READS_ALL : hgdo_reads_of(c, mode, tick);
-}
-
-/* The whole step of a tick that reads only the mode: hold the last output. */
-HGDO_INLINE int32_t hgdo_hold_unread_tick(const hgdo_controller_t *c, hgdo_output_t *out)
-{
-    HGDO_UNROLL
-    for (int i = 0; i < 4; i++) {
-        out->motor[i] = c->last_motor[i];
-    }
-    out->status = HGDO_OK;
-    out->event_flags = 0u;
-    return HGDO_OK;
 }
 
 uint32_t hgdo_step_reads_or_hold(hgdo_controller_t *c, int32_t mode, uint32_t tick,

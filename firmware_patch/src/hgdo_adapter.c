@@ -351,6 +351,7 @@ static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *
         return; /* written meanwhile: the next step reads it again */
     }
     self->stab.applied_seq = seq;
+    self->stab.steady_position = false; /* this step converts and writes control_t whole */
     hgdo_params_t old = self->stab.params;
     if (hgdo_set_params(&self->stab.ctrl, &next) == HGDO_OK) {
         resync_on_rate_change(&self->stab.ctrl, &old, &next);
@@ -929,9 +930,12 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
        stands), the state on inner ticks only; a tick that reads neither is done here. */
     uint32_t reads = READS_UNKNOWN;
     if (st->steady_position && same_modes(&setpoint->mode, &st->accepted_modes)) {
-        reads = hgdo_step_reads_or_hold(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep, &st->out);
+        reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
         if (reads == HGDO_READS_MODE) {
-            write_control(self, control);
+            /* the core's step of the tick (hgdo_step runs the same); its output equals the
+               last one, which control_t still holds: the stabilizer's control_t persists
+               between calls (the stock PID controller writes it at 500 Hz only) */
+            hgdo_hold_unread_tick(&st->ctrl, &st->out);
             self->logs.flags = 0u; /* the held output's flags, as the core gives them */
             self->stab.rejected_at_last_step = self->param_side.rejected;
             update_rejected_log(self); /* a write rejected by the param task shows at once */

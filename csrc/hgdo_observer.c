@@ -83,16 +83,25 @@ void hgdo_observer_reset(hgdo_observer_t *o)
 static void hgdo_ude_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                             const float w[3])
 {
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        if (o->initialised) {
-            o->aux[i] = k->ude_x_new * x[i] + k->ude_x_old * o->x_prev[i] + k->a * o->aux[i] -
-                        k->ude_w * w[i];
-        } else {
-            /* consistent: z(0) = x(0), dhat(0) = 0; the paper's start: z(0) = 0 */
-            o->aux[i] = (k->kind == HGDO_OBSERVER_UDE_PAPER) ? 0.0f : x[i];
+    /* coefficients in locals: the stores to o may alias k as far as the compiler knows */
+    const float inv_eps = k->inv_eps;
+    if (o->initialised) {
+        const float x_new = k->ude_x_new, x_old = k->ude_x_old, a = k->a, gain_w = k->ude_w;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            float z = x_new * x[i] + x_old * o->x_prev[i] + a * o->aux[i] - gain_w * w[i];
+            o->aux[i] = z;
+            o->dhat[i] = (x[i] - z) * inv_eps;
         }
-        o->dhat[i] = (x[i] - o->aux[i]) * k->inv_eps;
+    } else {
+        /* consistent: z(0) = x(0), dhat(0) = 0; the paper's start: z(0) = 0 */
+        const int paper_start = k->kind == HGDO_OBSERVER_UDE_PAPER;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            float z = paper_start ? 0.0f : x[i];
+            o->aux[i] = z;
+            o->dhat[i] = (x[i] - z) * inv_eps;
+        }
     }
 }
 
@@ -104,47 +113,63 @@ static void hgdo_ude_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, c
 static void hgdo_eso_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                             const float w[3])
 {
-    const float dt = k->dt;
+    if (!o->initialised) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            o->aux[i] = x[i];
+        }
+        return;
+    }
+    const float dt = k->dt, half_dt_sq = 0.5f * dt * dt;
+    const float l1 = k->eso_l1, l2 = k->eso_l2, l3 = k->eso_l3;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        if (!o->initialised) {
-            o->aux[i] = x[i];
-            continue;
-        }
-        float x_pred = o->aux[i] + dt * (o->dhat[i] - w[i]) + 0.5f * dt * dt * o->dhat_rate[i];
-        float d_pred = o->dhat[i] + dt * o->dhat_rate[i];
+        float rate = o->dhat_rate[i];
+        float x_pred = o->aux[i] + dt * (o->dhat[i] - w[i]) + half_dt_sq * rate;
+        float d_pred = o->dhat[i] + dt * rate;
         float innovation = x[i] - x_pred;
-        o->aux[i] = x_pred + k->eso_l1 * innovation;
-        o->dhat[i] = d_pred + k->eso_l2 * innovation;
-        o->dhat_rate[i] += k->eso_l3 * innovation;
+        o->aux[i] = x_pred + l1 * innovation;
+        o->dhat[i] = d_pred + l2 * innovation;
+        o->dhat_rate[i] = rate + l3 * innovation;
     }
 }
 
 void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                           const float w[3])
 {
-    if (o->initialised == HGDO_OBSERVER_RESYNC) {
+    /* kind and x in locals: every store to o may alias k and x as far as the compiler knows */
+    const int32_t kind = k->kind;
+    const float x_now[3] = {x[0], x[1], x[2]};
+    if (kind <= HGDO_OBSERVER_HGDO && o->initialised == 1) {
+        /* HGDO, the common case first (also computed, for the logs, when the law ignores it:
+           observer OFF): dhat+ = a dhat + b w + c (x+ - x), SPEC 3 */
+        const float a = k->a, b = k->b, c = k->c;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            o->dhat[i] = a * o->dhat[i] + b * w[i] + c * (x_now[i] - o->x_prev[i]);
+        }
+    } else if (o->initialised == HGDO_OBSERVER_RESYNC) {
         /* re-anchor at x after a gap: the estimate (and the ESO's d') is kept */
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            o->aux[i] = (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER)
-                            ? x[i] - k->eps * o->dhat[i]
-                            : ((k->kind == HGDO_OBSERVER_ESO) ? x[i] : o->aux[i]);
+            o->aux[i] = (kind == HGDO_OBSERVER_UDE || kind == HGDO_OBSERVER_UDE_PAPER)
+                            ? x_now[i] - k->eps * o->dhat[i]
+                            : ((kind == HGDO_OBSERVER_ESO) ? x_now[i] : o->aux[i]);
         }
-    } else if (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER) {
-        hgdo_ude_update(o, k, x, w);
-    } else if (k->kind == HGDO_OBSERVER_ESO) {
-        hgdo_eso_update(o, k, x, w);
+    } else if (kind == HGDO_OBSERVER_UDE || kind == HGDO_OBSERVER_UDE_PAPER) {
+        hgdo_ude_update(o, k, x_now, w);
+    } else if (kind == HGDO_OBSERVER_ESO) {
+        hgdo_eso_update(o, k, x_now, w);
     } else if (o->initialised) {
-        /* HGDO (also computed, for the logs, when the law ignores it: observer OFF) */
+        /* HGDO with a state set from outside (initialised neither 0, 1 nor RESYNC) */
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            o->dhat[i] = k->a * o->dhat[i] + k->b * w[i] + k->c * (x[i] - o->x_prev[i]);
+            o->dhat[i] = k->a * o->dhat[i] + k->b * w[i] + k->c * (x_now[i] - o->x_prev[i]);
         }
     }
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        o->x_prev[i] = x[i];
+        o->x_prev[i] = x_now[i];
     }
     o->initialised = 1;
 }

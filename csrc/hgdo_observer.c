@@ -208,12 +208,13 @@ void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float c
     const float phi11 = k->phi11, phi12 = k->phi12, phi21 = k->phi21, phi22 = k->phi22;
     const float wn_sq = k->wn_sq, two_wn = 2.0f * k->wn;
     float c[3] = {cmd[0], cmd[1], cmd[2]};
+    float v[3], r[3]; /* r_f and r_f' after the step, kept in registers */
     if (!f->initialised) {
         /* Start at the command, at rest: no transient from an arbitrary initial value. */
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            f->value[i] = c[i];
-            f->rate[i] = 0.0f;
+            v[i] = c[i];
+            r[i] = 0.0f;
         }
         f->initialised = 1;
     } else {
@@ -223,22 +224,26 @@ void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float c
             if (i == 2) {
                 offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */
             }
-            float r = f->rate[i];
-            float next_offset = phi11 * offset + phi12 * r;
-            f->rate[i] = phi21 * offset + phi22 * r;
-            f->value[i] = c[i] + next_offset;
+            float rate_now = f->rate[i];
+            float next_offset = phi11 * offset + phi12 * rate_now;
+            r[i] = phi21 * offset + phi22 * rate_now;
+            v[i] = c[i] + next_offset;
         }
-        f->value[2] = hgdo_wrap_pi(f->value[2]);
+        v[2] = hgdo_wrap_pi(v[2]);
     }
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        float v = f->value[i], r = f->rate[i];
-        float offset = v - c[i];
+        f->value[i] = v[i];
+        f->rate[i] = r[i];
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        float offset = v[i] - c[i];
         if (i == 2) {
             offset = hgdo_wrap_pi(offset);
         }
-        value[i] = v;
-        rate[i] = r;
-        accel[i] = -wn_sq * offset - two_wn * r;
+        value[i] = v[i];
+        rate[i] = r[i];
+        accel[i] = -wn_sq * offset - two_wn * r[i];
     }
 }

@@ -694,22 +694,45 @@ int32_t hgdo_input_check(const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
     return hgdo_check_fields(sp, hgdo_setpoint_fields, n_sp, &msg);
 }
 
-/* Estimate handed to the control law: zero without an observer, optionally clamped. */
-static uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float dhat[3], float limit,
-                                  float used[3])
+/* What the law uses without an observer. */
+static const float hgdo_zero3[3] = {0.0f, 0.0f, 0.0f};
+
+/* dhat clamped to [-limit, limit] into clamped (at least one element is outside). */
+static uint32_t hgdo_law_clamp(const float dhat[3], float limit, float clamped[3])
 {
     uint32_t flags = 0u;
-    const int off = c->params.observer == HGDO_OBSERVER_OFF;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        float v = off ? 0.0f : dhat[i];
-        if (limit > 0.0f && (v > limit || v < -limit)) {
+        float v = dhat[i];
+        if (v > limit || v < -limit) {
             v = hgdo_clampf(v, -limit, limit);
             flags = HGDO_FLAG_DHAT_CLAMP;
         }
-        used[i] = v;
+        clamped[i] = v;
     }
     return flags;
+}
+
+/* Estimate handed to the control law (*used): zero without an observer, optionally clamped.
+   dhat itself when no element needs the clamp (the common case: no copy); the test is
+   |dhat[i]| <= limit on the bit patterns (hgdo_magnitude_bits), false for NaN, which then
+   goes through the clamp as before (it leaves a NaN as it is). */
+HGDO_INLINE uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float dhat[3],
+                                       float limit, float scratch[3], const float **used)
+{
+    if (c->params.observer == HGDO_OBSERVER_OFF) {
+        *used = hgdo_zero3;
+        return 0u;
+    }
+    const uint32_t limit_bits = hgdo_magnitude_bits(limit);
+    if (!(limit > 0.0f) || (hgdo_magnitude_bits(dhat[0]) <= limit_bits &&
+                            hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
+                            hgdo_magnitude_bits(dhat[2]) <= limit_bits)) {
+        *used = dhat;
+        return 0u;
+    }
+    *used = scratch;
+    return hgdo_law_clamp(dhat, limit, scratch);
 }
 
 /* Outer tick: HGDO1 on x2 with w1 = g - mean(b(eta) T_app/m), then SMC1. */
@@ -736,8 +759,10 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
         }
         c->accel_count = 0;
     }
-    float dhat_law[3];
-    uint32_t flags = hgdo_law_estimate(c, c->obs1.dhat, c->params.dhat1_limit_mps2, dhat_law);
+    float clamped[3];
+    const float *dhat_law;
+    uint32_t flags =
+        hgdo_law_estimate(c, c->obs1.dhat, c->params.dhat1_limit_mps2, clamped, &dhat_law);
     flags |= hgdo_smc_position(c, m, sp, dhat_law, out);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
@@ -777,8 +802,9 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     float *ref_ddot = out->eta_ref_ddot_radps2;
     hgdo_ref_step(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
 
-    float dhat_law[3];
-    uint32_t flags = hgdo_law_estimate(c, c->obs2.dhat, p->dhat2_limit_radps2, dhat_law);
+    float clamped[3];
+    const float *dhat_law;
+    uint32_t flags = hgdo_law_estimate(c, c->obs2.dhat, p->dhat2_limit_radps2, clamped, &dhat_law);
     hgdo_smc_attitude(c, m->eta_rad, eta_dot, ref, ref_dot, ref_ddot, dhat_law, out);
 
     if (p->mixer == HGDO_MIXER_PLUS_PAPER) {

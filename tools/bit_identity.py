@@ -15,6 +15,9 @@ both presets, every observer, both discretisations, both mixers, all loops at 50
 clamp-engaging waypoint flight of tests/test_lockstep.py, the bench streams (bench/*.bin), and
 the same inputs with faults spliced in (NaN and out-of-range fields for a hold and for a cut,
 attitude mode, the OFF mode), so the fault, hold, cut and recovery paths run too.
+The module functions the step calls (the mixers, the attitude law, the reference filter,
+the observers) are also called directly on random and edge inputs (signed zeros, a negative
+thrust, torques at every scale), beyond what a flight reaches.
 With --m4 the fault-spliced cases also run on the emulated Cortex-M4 image of hgdo_step
 (tools/emu, the firmware's flags; --m4-source names the source tree to build it from, for the
 reference: its checkout), and their outputs are compared byte for byte in the same way.
@@ -132,6 +135,84 @@ def is_m4_case(name):
     return name.endswith("+faults")
 
 
+def edge_floats(rng, n, scales):
+    """n float32 values: random at each scale and sign, with exact +-0 mixed in."""
+    v = rng.standard_normal(n) * rng.choice(scales, n)
+    v[rng.random(n) < 0.1] = 0.0
+    v[rng.random(n) < 0.1] = -0.0
+    return v.astype(np.float32)
+
+
+def module_calls():
+    """name -> bytes written by the core's module functions on random and edge inputs."""
+    from hgdo import Params
+    from hgdo.controller.core import ffi, lib, params_to_c
+    rng = np.random.default_rng(12)
+    n = 4000
+    results = {}
+    for preset in ("crazyflie", "paper"):
+        for extra in ({}, dict(motor_thrust_min_n=0.0), dict(observer="off")):
+            c = ffi.new("hgdo_controller_t *")
+            assert lib.hgdo_init(c, params_to_c(Params.preset(preset).replace(**extra))) == 0
+            tag = f"{preset}{''.join(f'-{k}' for k in extra)}"
+            thrust = edge_floats(rng, n, [0.01, 0.1, 0.3, 1.0])
+            torque = edge_floats(rng, 3 * n, [1e-7, 1e-5, 1e-4, 1e-3, 1e-2]).reshape(n, 3)
+            motor = ffi.new("float[4]")
+            applied = ffi.new("float *")
+            wrench = ffi.new("float[3]")
+            tau = ffi.new("float[3]")
+            for mixer in ("hgdo_mix_x", "hgdo_mix_plus"):
+                chunks = []
+                for k in range(n):
+                    tau[0:3] = torque[k].tolist()
+                    flags = getattr(lib, mixer)(c, float(thrust[k]), tau, motor, applied, wrench)
+                    chunks.append(np.array([flags], np.uint32).tobytes() +
+                                  bytes(ffi.buffer(motor)) + bytes(ffi.buffer(applied)) +
+                                  bytes(ffi.buffer(wrench)))
+                results[f"{mixer}/{tag}"] = b"".join(chunks)
+            # attitude law and reference filter on random states
+            vecs = {name: edge_floats(rng, 3 * n, scales).reshape(n, 3) for name, scales in (
+                ("eta", [0.1, 1.0, 4.0]), ("eta_dot", [0.1, 1.0, 10.0]), ("ref", [0.1, 1.0, 4.0]),
+                ("ref_dot", [0.1, 1.0]), ("ref_ddot", [1.0, 100.0]), ("dhat", [1.0, 100.0]))}
+            out = ffi.new("hgdo_output_t *")
+            arrays = {name: ffi.new("float[3]") for name in vecs}
+            chunks = []
+            for k in range(n):
+                for name, arr in arrays.items():
+                    arr[0:3] = vecs[name][k].tolist()
+                lib.hgdo_smc_attitude(c, arrays["eta"], arrays["eta_dot"], arrays["ref"],
+                                      arrays["ref_dot"], arrays["ref_ddot"], arrays["dhat"], out)
+                chunks.append(bytes(ffi.buffer(out)))
+            results[f"hgdo_smc_attitude/{tag}"] = b"".join(chunks)
+            f = ffi.new("hgdo_ref_filter_t *")
+            value, rate, accel = ffi.new("float[3]"), ffi.new("float[3]"), ffi.new("float[3]")
+            chunks = []
+            for k in range(n):
+                if k % 500 == 0:
+                    f.initialised = 0
+                arrays["ref"][0:3] = vecs["ref"][k].tolist()
+                lib.hgdo_ref_step(f, ffi.addressof(c.derived.ref), arrays["ref"], value, rate,
+                                  accel)
+                chunks.append(bytes(ffi.buffer(f)) + bytes(ffi.buffer(value)) +
+                              bytes(ffi.buffer(rate)) + bytes(ffi.buffer(accel)))
+            results[f"hgdo_ref_step/{tag}"] = b"".join(chunks)
+            for kind in range(5):  # off, hgdo, ude, ude_paper, eso
+                coef = ffi.new("hgdo_observer_coef_t *")
+                assert lib.hgdo_observer_coef(coef, kind, 0.04, 0.002, 0) == 0
+                o = ffi.new("hgdo_observer_t *")
+                lib.hgdo_observer_reset(o)
+                chunks = []
+                for k in range(n):
+                    if k % 700 == 350:
+                        lib.hgdo_observer_resync(o)
+                    arrays["eta_dot"][0:3] = vecs["eta_dot"][k].tolist()
+                    arrays["dhat"][0:3] = vecs["dhat"][k].tolist()
+                    lib.hgdo_observer_update(o, coef, arrays["eta_dot"], arrays["dhat"])
+                    chunks.append(bytes(ffi.buffer(o)))
+                results[f"hgdo_observer_update/{tag}/kind{kind}"] = b"".join(chunks)
+    return results
+
+
 def record(path, m4=None):
     import hgdo
     arrays, names = {}, []
@@ -145,7 +226,10 @@ def record(path, m4=None):
         arrays[f"{name}/out"], arrays[f"{name}/state"] = out, state
         print(f"{name:<28s} {len(meas):6d} ticks, {int((out['status'] != 0).sum()):4d} faulted, "
               f"flags seen {np.bitwise_or.reduce(out['event_flags']):#06x}")
-    np.savez_compressed(path, names=np.array(names), **arrays)
+    calls = module_calls()
+    for name, data in calls.items():
+        arrays[f"call:{name}"] = np.frombuffer(data, np.uint8)
+    np.savez_compressed(path, names=np.array(names), calls=np.array(sorted(calls)), **arrays)
     print(f"recorded {len(names)} cases with {hgdo.__file__} into {path}")
 
 
@@ -184,13 +268,20 @@ def check(path, m4=None):
             if m4_diffs:
                 m4_bad += 1
                 print(f"{name} on the Cortex-M4: DIFFERENT fields (first tick) {m4_diffs}")
+    calls = module_calls()
+    calls_bad = [name for name in ref["calls"]
+                 if calls[name] != ref[f"call:{name}"].tobytes()]
+    for name in calls_bad:
+        print(f"{name}: DIFFERENT on direct calls")
+    print(f"module functions on random and edge inputs: {len(ref['calls']) - len(calls_bad)} "
+          f"of {len(ref['calls'])} call series bit-identical")
     total = len(ref["names"])
     print(f"{hgdo.__file__}: {total - bad} of {total} cases bit-identical "
           f"({ticks} ticks, every output field and the final controller struct)")
     if m4 is not None:
         print(f"emulated Cortex-M4 hgdo_step: {m4_cases - m4_bad} of {m4_cases} cases "
               f"bit-identical ({m4_ticks} ticks, every output field)")
-    return 0 if bad == 0 and m4_bad == 0 else 1
+    return 0 if bad == 0 and m4_bad == 0 and not calls_bad else 1
 
 
 def main(argv=None):

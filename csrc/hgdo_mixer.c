@@ -62,21 +62,17 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
     rp[1] = -roll_part + pitch_part;
     rp[2] = roll_part + pitch_part;
     rp[3] = roll_part - pitch_part;
+    /* Rounding is symmetric in sign, so rp[0] = -rp[2] and rp[1] = -rp[3] exactly: each pair
+       that yaw moves together (M1/M3 down, M2/M4 up for Y > 0) lies at +-|rp[2]|, +-|rp[3]|. */
+    const float half_13 = fabsf(rp[2]), half_24 = fabsf(rp[3]);
 
-    /* 2. yaw: motors with +yaw are M2, M4; the spread grows by 2|Y| between the pairs */
+    /* 2. yaw: only the pairs yaw drives apart can exceed fmax (step 1 made every rp difference
+       fit): spread(rp + s yaw) <= fmax  <=>  up_max - down_min + 2 s |Y| <= fmax, and
+       up_max - down_min = |rp[2]| + |rp[3]| for either sign of Y (max and min of a pair at
+       +-r are |r| and -|r|: the same value and rounding as the max/min of the pair). */
     float yaw_abs = fabsf(yaw_part);
     if (yaw_abs > 0.0f) {
-        float up_max, down_min; /* max of the pair yaw pushes up, min of the pair it pushes down */
-        if (yaw_part > 0.0f) {
-            up_max = hgdo_maxf(rp[1], rp[3]);
-            down_min = hgdo_minf(rp[0], rp[2]);
-        } else {
-            up_max = hgdo_maxf(rp[0], rp[2]);
-            down_min = hgdo_minf(rp[1], rp[3]);
-        }
-        /* Only the pairs yaw drives apart can exceed fmax (step 1 made every rp difference
-           fit): spread(rp + s yaw) <= fmax  <=>  up_max - down_min + 2 s |Y| <= fmax. */
-        float room = fmax - (up_max - down_min);
+        float room = fmax - (half_24 + half_13);
         if (2.0f * yaw_abs > room) {
             yaw_part *= hgdo_clampf(room / (2.0f * yaw_abs), 0.0f, 1.0f);
             flags |= HGDO_FLAG_YAW_DESAT;
@@ -89,9 +85,21 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
     mix[3] = rp[3] + yaw_part;
 
     /* 3. collective: shift T/4 so that the lowest motor is >= 0 and the highest <= fmax */
-    float mix_max = hgdo_maxf(hgdo_maxf(mix[0], mix[1]), hgdo_maxf(mix[2], mix[3]));
-    float mix_min = hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
     float collective = 0.25f * thrust_n;
+    float mix_max, mix_min;
+    if (collective >= 0.0f) {
+        /* Rounding is monotonic: of mix[0] = -rp[2] - Y and mix[2] = rp[2] - Y the larger is
+           |rp[2]| - Y and the smaller -|rp[2]| - Y (mix[1], mix[3]: -+|rp[3]| + Y), so these
+           are the values the max/min of the four would pick. Only the sign of a zero may
+           differ, which changes nothing: fmax - mix_max is fmax either way, and the clamp
+           returns collective_lo only when it exceeds collective >= 0, i.e. is not 0. */
+        mix_max = hgdo_maxf(half_13 - yaw_part, half_24 + yaw_part);
+        mix_min = hgdo_minf(-half_13 - yaw_part, -half_24 + yaw_part);
+    } else {
+        /* a negative thrust command (only from a direct call): the exact max/min, zeros too */
+        mix_max = hgdo_maxf(hgdo_maxf(mix[0], mix[1]), hgdo_maxf(mix[2], mix[3]));
+        mix_min = hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
+    }
     float collective_lo = -mix_min;
     float collective_hi = fmax - mix_max;
     if (collective < collective_lo || collective > collective_hi) {
@@ -99,14 +107,43 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
         flags |= HGDO_FLAG_THRUST_DESAT;
     }
 
+    /* The clip to [0, fmax] (it only removes rounding: the steps above already fit the range)
+       and the dead zone, per motor: hgdo_motor_force. With 0 <= fmin < fmax (validated) that
+       is f < fmin -> 0, flagged when fmin > 0 (below 0 the clip makes it 0 first, which the
+       dead zone then flags only if fmin > 0), else min(f, fmax). Rounding is monotonic, so
+       the lowest and the highest force are collective + mix_min and collective + mix_max:
+       they say whether any motor is flagged or changed at all. */
     float force[4];
     const float inv_fmax = c->derived.inv_motor_thrust_max;
     const float fmin = c->params.motor_thrust_min_n;
-    HGDO_UNROLL
-    for (int i = 0; i < 4; i++) {
-        /* the clip only removes rounding: the steps above already fit the range */
-        force[i] = hgdo_motor_force(collective + mix[i], fmin, fmax, &flags);
-        motor[i] = force[i] * inv_fmax;
+    const float force_lo = collective + mix_min, force_hi = collective + mix_max;
+    if (force_lo >= fmin && force_hi <= fmax) {
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            force[i] = collective + mix[i];
+            motor[i] = force[i] * inv_fmax;
+        }
+    } else if (force_hi <= fmax) {
+        /* some motor below fmin (force_lo is not NaN: force_hi is not), none above fmax */
+        if (fmin > 0.0f) {
+            flags |= HGDO_FLAG_DEAD_ZONE;
+        }
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            float f = collective + mix[i];
+            force[i] = (f < fmin) ? 0.0f : f;
+            motor[i] = force[i] * inv_fmax;
+        }
+    } else {
+        if (force_lo < fmin && fmin > 0.0f) {
+            flags |= HGDO_FLAG_DEAD_ZONE;
+        }
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            float f = collective + mix[i];
+            force[i] = (f < fmin) ? 0.0f : ((f > fmax) ? fmax : f);
+            motor[i] = force[i] * inv_fmax;
+        }
     }
     hgdo_forces_to_wrench_x(c, force, thrust_applied_n, torque_applied_nm);
     return flags;

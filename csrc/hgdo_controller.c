@@ -814,8 +814,9 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
         flags |= hgdo_mix_x(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor, &out->thrust_n,
                             out->torque_nm);
     }
+    /* the applied wrench in locals: the stores to c below may alias out for the compiler */
     const float thrust_app = out->thrust_n;
-    const float *torque_app = out->torque_nm;
+    const float torque_app[3] = {out->torque_nm[0], out->torque_nm[1], out->torque_nm[2]};
     out->thrust_cmd_n = c->thrust_cmd_n;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
@@ -824,29 +825,33 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
 
     /* What the observers see of this interval: the applied wrench, optionally through the
        first-order motor model (its mean over the interval), SPEC 3. */
+    float model_thrust = c->model_thrust_n;
+    float model_torque[3] = {c->model_torque_nm[0], c->model_torque_nm[1],
+                             c->model_torque_nm[2]};
     if (!c->model_initialised) {
         /* consistent start: the motors are taken to produce the first applied wrench (a
            vehicle handed over in flight does not see a phantom drop to 0 N) */
-        c->model_thrust_n = thrust_app;
+        model_thrust = thrust_app;
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            c->model_torque_nm[i] = torque_app[i];
+            model_torque[i] = torque_app[i];
         }
         c->model_initialised = 1;
     }
-    float mean = d->lag_mean, end = d->lag_end;
-    c->applied_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * mean;
-    c->model_thrust_n = thrust_app + (c->model_thrust_n - thrust_app) * end;
+    const float mean = d->lag_mean, end = d->lag_end;
+    const float applied_thrust = thrust_app + (model_thrust - thrust_app) * mean;
+    c->applied_thrust_n = applied_thrust;
+    c->model_thrust_n = thrust_app + (model_thrust - thrust_app) * end;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        c->applied_torque_nm[i] = torque_app[i] + (c->model_torque_nm[i] - torque_app[i]) * mean;
-        c->model_torque_nm[i] = torque_app[i] + (c->model_torque_nm[i] - torque_app[i]) * end;
+        c->applied_torque_nm[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * mean;
+        c->model_torque_nm[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * end;
     }
     float b[3];
     hgdo_thrust_direction(&trig, b);
     /* T/m by division: T = m |u| upstream, and float32(1/m) is 4.5e-8 off for m = 0.028, a
        constant bias on g - T/m that the observer-controller integrator would accumulate */
-    float accel = c->applied_thrust_n / p->mass_kg;
+    float accel = applied_thrust / p->mass_kg;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         c->accel_sum_mps2[i] += b[i] * accel;
@@ -861,21 +866,6 @@ HGDO_INLINE void hgdo_set_motors(float motor[4], const float value[4])
     for (int i = 0; i < 4; i++) {
         motor[i] = value[i];
     }
-}
-
-/* Every motor in [0, 1], false for NaN, on the bit patterns: 0 <= x <= 1 holds exactly for
-   the patterns 0 .. bits(1.0f) and for -0.0 (0x80000000), which compares equal to 0. */
-static int hgdo_motors_valid(const float motor[4])
-{
-    const uint32_t one = hgdo_float_bits(1.0f);
-    HGDO_UNROLL
-    for (int i = 0; i < 4; i++) {
-        uint32_t bits = hgdo_float_bits(motor[i]);
-        if (bits > one && bits != 0x80000000u) {
-            return 0;
-        }
-    }
-    return 1;
 }
 
 /* The wrench fields of out from the held wrench (what the held motors apply). */
@@ -908,19 +898,89 @@ static int32_t hgdo_fault(hgdo_controller_t *c, hgdo_output_t *out, int32_t stat
     return status;
 }
 
-/* The output of an inner tick and the states that can hide from this tick's motors (the law
-   clamps or ignores dhat; the motor model only feeds the next tick) are finite: the sum of
-   them is (NaN/Inf carry through). */
-static int hgdo_inner_state_valid(const hgdo_controller_t *c, const hgdo_output_t *out)
+HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
 {
-    float sum = out->thrust_n + out->thrust_cmd_n + c->applied_thrust_n + c->model_thrust_n;
+    union {
+        uint32_t u;
+        float f;
+    } v;
+    v.u = u;
+    return v.f;
+}
+
+/*
+ * After an inner tick: 1 if its output and the states that can hide from this tick's motors
+ * (the law clamps or ignores dhat; the motor model only feeds the next tick) are finite (the
+ * sum of them is: NaN/Inf carry through), and the output is then held for a fault (motors
+ * and wrench); else 0 and nothing is held. Complete with fewer terms than every such value:
+ *  - out->thrust_n and torque_nm are sums of the motor forces, each in [0, fmax] or NaN
+ *    (both mixers' clip), times finite coefficients: finite when the motors are valid;
+ *  - the observers' aux and dhat_rate are only written by the UDE and the ESO (an HGDO, or
+ *    observer OFF, leaves them as hgdo_reset or hgdo_set_params made them);
+ *  - obs1 only changes on outer ticks (attitude mode resets it to zeros), and outer ticks
+ *    are inner ticks: checked when the outer loop ran, unchanged and checked before otherwise.
+ */
+static int hgdo_commit_inner(hgdo_controller_t *c, const hgdo_output_t *out, uint32_t flags)
+{
+    /* everything copied, in locals first: the held copies below may alias out for the
+       compiler, and the motor check reads the same values */
+    uint32_t motor_bits[4];
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        motor_bits[i] = hgdo_float_bits(out->motor[i]);
+    }
+    const float thrust = out->thrust_n, thrust_cmd = out->thrust_cmd_n;
+    const float torque[3] = {out->torque_nm[0], out->torque_nm[1], out->torque_nm[2]};
+    const float torque_cmd[3] = {out->torque_cmd_nm[0], out->torque_cmd_nm[1],
+                                 out->torque_cmd_nm[2]};
+    /* every motor in [0, 1], false for NaN, on the bit patterns: 0 <= x <= 1 holds exactly for
+       the patterns 0 .. bits(1.0f) and for -0.0 (0x80000000), which compares equal to 0 */
+    const uint32_t one = hgdo_float_bits(1.0f);
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        if (motor_bits[i] > one && motor_bits[i] != 0x80000000u) {
+            return 0;
+        }
+    }
+    float sum = thrust_cmd + c->applied_thrust_n + c->model_thrust_n;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        sum += out->torque_nm[i] + out->torque_cmd_nm[i] + c->obs1.dhat[i] + c->obs1.aux[i] +
-               c->obs1.dhat_rate[i] + c->obs2.dhat[i] + c->obs2.aux[i] + c->obs2.dhat_rate[i] +
-               c->applied_torque_nm[i] + c->model_torque_nm[i];
+        sum += torque_cmd[i] + c->obs2.dhat[i] + c->applied_torque_nm[i] + c->model_torque_nm[i];
     }
-    return hgdo_motors_valid(out->motor) && hgdo_is_finite(sum);
+    const int aux_used = c->params.observer > HGDO_OBSERVER_HGDO;
+    if (aux_used) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            sum += c->obs2.aux[i] + c->obs2.dhat_rate[i];
+        }
+    }
+    if (flags & HGDO_FLAG_OUTER_RAN) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            sum += c->obs1.dhat[i];
+        }
+        if (aux_used) {
+            HGDO_UNROLL
+            for (int i = 0; i < 3; i++) {
+                sum += c->obs1.aux[i] + c->obs1.dhat_rate[i];
+            }
+        }
+    }
+    if (!hgdo_is_finite(sum)) {
+        return 0;
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        c->last_motor[i] = hgdo_float_of_bits(motor_bits[i]);
+    }
+    c->held_thrust_n = thrust;
+    c->held_thrust_cmd_n = thrust_cmd;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        c->held_torque_nm[i] = torque[i];
+        c->held_torque_cmd_nm[i] = torque_cmd[i];
+    }
+    return 1;
 }
 
 int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
@@ -1003,19 +1063,11 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
     }
     if (inner_due) {
         flags |= hgdo_inner_tick(c, m, out);
-        if (!hgdo_inner_state_valid(c, out)) {
+        if (!hgdo_commit_inner(c, out, flags)) {
             /* not seen with ranged inputs and parameters; if it happens, the state is
                suspect: restart it, and hold the last valid output (then cut) */
             hgdo_restart(c);
             return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
-        }
-        hgdo_set_motors(c->last_motor, out->motor);
-        c->held_thrust_n = out->thrust_n;
-        c->held_thrust_cmd_n = out->thrust_cmd_n;
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            c->held_torque_nm[i] = out->torque_nm[i];
-            c->held_torque_cmd_nm[i] = out->torque_cmd_nm[i];
         }
     } else {
         hgdo_set_motors(out->motor, c->last_motor);

@@ -100,23 +100,32 @@ void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],
 {
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
+    /* x4 in locals, the results stored at the end: in the step the inputs are fields of out */
+    const float eta_dot[3] = {eta_dot_radps[0], eta_dot_radps[1], eta_dot_radps[2]};
     /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
     float f2[3];
-    f2[0] = d->f2_coef[0] * eta_dot_radps[1] * eta_dot_radps[2];
-    f2[1] = d->f2_coef[1] * eta_dot_radps[0] * eta_dot_radps[2];
-    f2[2] = d->f2_coef[2] * eta_dot_radps[0] * eta_dot_radps[1];
+    f2[0] = d->f2_coef[0] * eta_dot[1] * eta_dot[2];
+    f2[1] = d->f2_coef[1] * eta_dot[0] * eta_dot[2];
+    f2[2] = d->f2_coef[2] * eta_dot[0] * eta_dot[1];
+    float s2[3], torque[3];
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         float e = ref_rad[i] - eta_rad[i];
         if (i == 2) {
             e = hgdo_wrap_pi(e); /* yaw error the short way round */
         }
-        float e_dot = ref_dot_radps[i] - eta_dot_radps[i];
-        float s = e_dot + p->lambda2[i] * e; /* eq:s */
-        out->s2[i] = s;
+        float e_dot = ref_dot_radps[i] - eta_dot[i];
+        float lambda = p->lambda2[i];
+        float s = e_dot + lambda * e; /* eq:s */
+        s2[i] = s;
         /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2 */
-        float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + p->lambda2[i] * e_dot +
+        float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + lambda * e_dot +
                    p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
-        out->torque_cmd_nm[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
+        torque[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->s2[i] = s2[i];
+        out->torque_cmd_nm[i] = torque[i];
     }
 }

@@ -898,16 +898,6 @@ static int32_t hgdo_fault(hgdo_controller_t *c, hgdo_output_t *out, int32_t stat
     return status;
 }
 
-HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
-{
-    union {
-        uint32_t u;
-        float f;
-    } v;
-    v.u = u;
-    return v.f;
-}
-
 /*
  * After an inner tick: 1 if its output and the states that can hide from this tick's motors
  * (the law clamps or ignores dhat; the motor model only feeds the next tick) are finite (the

@@ -37,10 +37,22 @@ HGDO_INLINE float hgdo_clampf(float x, float lo, float hi)
     return (x < lo) ? lo : ((x > hi) ? hi : x);
 }
 
-/* sat(z) of the paper's boundary-layer SMC: min(max(z, -1), 1). */
+/* sat(z) of the paper's boundary-layer SMC: min(max(z, -1), 1), on the bit patterns (no FPU
+   compare; twice the pattern drops the sign, see hgdo_magnitude_bits): z itself inside the
+   boundary layer (|z| <= 1) and for NaN (as the clamp leaves it), else +-1 with the sign of z
+   (Inf included). */
 HGDO_INLINE float hgdo_satf(float z)
 {
-    return hgdo_clampf(z, -1.0f, 1.0f);
+    union {
+        float f;
+        uint32_t u;
+    } v;
+    v.f = z;
+    const uint32_t magnitude = v.u << 1;
+    if (magnitude > 0x7f000000u && magnitude <= 0xff000000u) { /* 1.0f and Inf, doubled */
+        v.u = (v.u & 0x80000000u) | 0x3f800000u;                  /* +-1.0f */
+    }
+    return v.f;
 }
 
 HGDO_INLINE float hgdo_maxf(float a, float b)
@@ -95,6 +107,16 @@ HGDO_INLINE uint32_t hgdo_float_bits(float x)
 HGDO_INLINE uint32_t hgdo_magnitude_bits(float x)
 {
     return hgdo_float_bits(x) << 1;
+}
+
+HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
+{
+    union {
+        uint32_t u;
+        float f;
+    } v;
+    v.u = u;
+    return v.f;
 }
 
 /* sin and cos of roll, pitch and yaw, computed once per tick and shared. */

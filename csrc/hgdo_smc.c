@@ -50,10 +50,11 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     for (int i = 0; i < 3; i++) {
         float e = sp->position_m[i] - m->position_m[i];
         float e_dot = sp->velocity_mps[i] - m->velocity_mps[i];
-        float s = e_dot + p->lambda1[i] * e; /* eq:s */
+        float lambda = p->lambda1[i]; /* once: the store to out may alias p for the compiler */
+        float s = e_dot + lambda * e; /* eq:s */
         out->s1[i] = s;
         /* eq:u: u1 = x1d'' + g - dhat1 + lam1 e1' + k1 sat(s1/mu1) + L1 s1 */
-        u[i] = sp->acceleration_mps2[i] - dhat1_mps2[i] + p->lambda1[i] * e_dot +
+        u[i] = sp->acceleration_mps2[i] - dhat1_mps2[i] + lambda * e_dot +
                p->k1[i] * hgdo_satf(s * d->inv_mu1[i]) + p->gain_l1[i] * s;
     }
     u[2] += p->gravity_mps2;

@@ -121,7 +121,6 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
         HGDO_UNROLL
         for (int i = 0; i < 4; i++) {
             force[i] = collective + mix[i];
-            motor[i] = force[i] * inv_fmax;
         }
     } else if (force_hi <= fmax) {
         /* some motor below fmin (force_lo is not NaN: force_hi is not), none above fmax */
@@ -132,7 +131,6 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
         for (int i = 0; i < 4; i++) {
             float f = collective + mix[i];
             force[i] = (f < fmin) ? 0.0f : f;
-            motor[i] = force[i] * inv_fmax;
         }
     } else {
         if (force_lo < fmin && fmin > 0.0f) {
@@ -142,8 +140,11 @@ uint32_t hgdo_mix_x(const hgdo_controller_t *c, float thrust_n, const float torq
         for (int i = 0; i < 4; i++) {
             float f = collective + mix[i];
             force[i] = (f < fmin) ? 0.0f : ((f > fmax) ? fmax : f);
-            motor[i] = force[i] * inv_fmax;
         }
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        motor[i] = force[i] * inv_fmax;
     }
     hgdo_forces_to_wrench_x(c, force, thrust_applied_n, torque_applied_nm);
     return flags;

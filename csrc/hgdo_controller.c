@@ -5,7 +5,7 @@
  */
 #include <stddef.h>
 
-#include "hgdo_internal.h"
+#include "hgdo_modules.h"
 
 /* Magnitudes beyond these are treated as corrupt input, like NaN: no valid flight state has
    them, and keeping every value in range keeps every product finite in float32. */
@@ -752,7 +752,9 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
                 w1[i] -= c->accel_sum_mps2[i] / n;
             }
         }
-        hgdo_observer_update(&c->obs1, &d->obs1, m->velocity_mps, w1);
+        if (!hgdo_observer_update_hgdo(&c->obs1, &d->obs1, m->velocity_mps, w1)) {
+            hgdo_observer_update(&c->obs1, &d->obs1, m->velocity_mps, w1);
+        }
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
             c->accel_sum_mps2[i] = 0.0f;
@@ -796,23 +798,25 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     for (int i = 0; i < 3; i++) {
         w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];
     }
-    hgdo_observer_update(&c->obs2, &d->obs2, eta_dot, w2);
+    if (!hgdo_observer_update_hgdo(&c->obs2, &d->obs2, eta_dot, w2)) {
+        hgdo_observer_update(&c->obs2, &d->obs2, eta_dot, w2);
+    }
 
     float *ref = out->eta_ref_rad, *ref_dot = out->eta_ref_dot_radps;
     float *ref_ddot = out->eta_ref_ddot_radps2;
-    hgdo_ref_step(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
+    hgdo_ref_step_inline(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
 
     float clamped[3];
     const float *dhat_law;
     uint32_t flags = hgdo_law_estimate(c, c->obs2.dhat, p->dhat2_limit_radps2, clamped, &dhat_law);
-    hgdo_smc_attitude(c, m->eta_rad, eta_dot, ref, ref_dot, ref_ddot, dhat_law, out);
+    hgdo_smc_attitude_inline(c, m->eta_rad, eta_dot, ref, ref_dot, ref_ddot, dhat_law, out);
 
     if (p->mixer == HGDO_MIXER_PLUS_PAPER) {
         flags |= hgdo_mix_plus(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor,
                                &out->thrust_n, out->torque_nm);
     } else {
-        flags |= hgdo_mix_x(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor, &out->thrust_n,
-                            out->torque_nm);
+        flags |= hgdo_mix_x_inline(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor,
+                                   &out->thrust_n, out->torque_nm);
     }
     /* the applied wrench in locals: the stores to c below may alias out for the compiler */
     const float thrust_app = out->thrust_n;

@@ -8,8 +8,10 @@
  * hold) and x' integrated exactly, dhat+ = a dhat + (1 - a) w + ((1 - a)/dt) (x+ - x), with
  * a = exp(-dt/eps): the gamma recursion started at gamma0 = -c x0, without the cancellation of
  * gamma + x/eps (x/eps reaches ~1e3 at eps = 0.01, so storing gamma loses ~1e-4 in float32).
+ * The HGDO's update and the reference filter step are in hgdo_modules.h (the step inlines
+ * them); the functions here wrap them.
  */
-#include "hgdo_internal.h"
+#include "hgdo_modules.h"
 
 int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, int32_t kind, float eps_s, float dt_s,
                            int32_t method)
@@ -137,18 +139,13 @@ static void hgdo_eso_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, c
 void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                           const float w[3])
 {
+    if (hgdo_observer_update_hgdo(o, k, x, w)) {
+        return; /* the common case (hgdo_modules.h) */
+    }
     /* kind and x in locals: every store to o may alias k and x as far as the compiler knows */
     const int32_t kind = k->kind;
     const float x_now[3] = {x[0], x[1], x[2]};
-    if (kind <= HGDO_OBSERVER_HGDO && o->initialised == 1) {
-        /* HGDO, the common case first (also computed, for the logs, when the law ignores it:
-           observer OFF): dhat+ = a dhat + b w + c (x+ - x), SPEC 3 */
-        const float a = k->a, b = k->b, c = k->c;
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            o->dhat[i] = a * o->dhat[i] + b * w[i] + c * (x_now[i] - o->x_prev[i]);
-        }
-    } else if (o->initialised == HGDO_OBSERVER_RESYNC) {
+    if (o->initialised == HGDO_OBSERVER_RESYNC) {
         /* re-anchor at x after a gap: the estimate (and the ESO's d') is kept */
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
@@ -204,46 +201,5 @@ int32_t hgdo_ref_coef(hgdo_ref_coef_t *k, float wn_radps, float dt_s)
 void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float cmd[3],
                    float value[3], float rate[3], float accel[3])
 {
-    /* coefficients in locals: the stores below may alias k as far as the compiler knows */
-    const float phi11 = k->phi11, phi12 = k->phi12, phi21 = k->phi21, phi22 = k->phi22;
-    const float wn_sq = k->wn_sq, two_wn = 2.0f * k->wn;
-    float c[3] = {cmd[0], cmd[1], cmd[2]};
-    float v[3], r[3]; /* r_f and r_f' after the step, kept in registers */
-    if (!f->initialised) {
-        /* Start at the command, at rest: no transient from an arbitrary initial value. */
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            v[i] = c[i];
-            r[i] = 0.0f;
-        }
-        f->initialised = 1;
-    } else {
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            float offset = f->value[i] - c[i];
-            if (i == 2) {
-                offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */
-            }
-            float rate_now = f->rate[i];
-            float next_offset = phi11 * offset + phi12 * rate_now;
-            r[i] = phi21 * offset + phi22 * rate_now;
-            v[i] = c[i] + next_offset;
-        }
-        v[2] = hgdo_wrap_pi(v[2]);
-    }
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        f->value[i] = v[i];
-        f->rate[i] = r[i];
-    }
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        float offset = v[i] - c[i];
-        if (i == 2) {
-            offset = hgdo_wrap_pi(offset);
-        }
-        value[i] = v[i];
-        rate[i] = r[i];
-        accel[i] = -wn_sq * offset - two_wn * r[i];
-    }
+    hgdo_ref_step_inline(f, k, cmd, value, rate, accel);
 }

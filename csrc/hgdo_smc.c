@@ -3,9 +3,10 @@
  * the Euler kinematics x4 = H(eta) omega (eq:H).
  *
  * Errors are e = x_d - x with all gains positive (SPEC 1). The sign function of eq:u is
- * replaced by sat(s/mu), as the paper does in its experiments.
+ * replaced by sat(s/mu), as the paper does in its experiments. The attitude law's body is
+ * hgdo_smc_attitude_inline (hgdo_modules.h), which the step inlines.
  */
-#include "hgdo_internal.h"
+#include "hgdo_modules.h"
 
 /* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
 #define HGDO_MIN_COS_THETA 1.0e-3f
@@ -99,34 +100,6 @@ void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],
                        const float ref_dot_radps[3], const float ref_ddot_radps2[3],
                        const float dhat2_radps2[3], hgdo_output_t *out)
 {
-    const hgdo_params_t *p = &c->params;
-    const hgdo_derived_t *d = &c->derived;
-    /* x4 in locals, the results stored at the end: in the step the inputs are fields of out */
-    const float eta_dot[3] = {eta_dot_radps[0], eta_dot_radps[1], eta_dot_radps[2]};
-    /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
-    float f2[3];
-    f2[0] = d->f2_coef[0] * eta_dot[1] * eta_dot[2];
-    f2[1] = d->f2_coef[1] * eta_dot[0] * eta_dot[2];
-    f2[2] = d->f2_coef[2] * eta_dot[0] * eta_dot[1];
-    float s2[3], torque[3];
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        float e = ref_rad[i] - eta_rad[i];
-        if (i == 2) {
-            e = hgdo_wrap_pi(e); /* yaw error the short way round */
-        }
-        float e_dot = ref_dot_radps[i] - eta_dot[i];
-        float lambda = p->lambda2[i];
-        float s = e_dot + lambda * e; /* eq:s */
-        s2[i] = s;
-        /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2 */
-        float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + lambda * e_dot +
-                   p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
-        torque[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
-    }
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        out->s2[i] = s2[i];
-        out->torque_cmd_nm[i] = torque[i];
-    }
+    hgdo_smc_attitude_inline(c, eta_rad, eta_dot_radps, ref_rad, ref_dot_radps, ref_ddot_radps2,
+                             dhat2_radps2, out);
 }

@@ -55,6 +55,7 @@ CTRL = "csrc/hgdo_controller.c"
 OBS = "csrc/hgdo_observer.c"
 MIX = "csrc/hgdo_mixer.c"
 INTERNAL = "csrc/hgdo_internal.h"
+MODULES = "csrc/hgdo_modules.h"
 HEADER = "csrc/hgdo.h"
 ADAPTER = "firmware_patch/src/hgdo_adapter.c"
 REFERENCE = "python/hgdo/controller/reference.py"
@@ -106,15 +107,15 @@ MUTANTS: List[Mutant] = [
     Mutant("reciprocals_replaced_by_divisions", "the precomputed 1/mu, 1/(4a), 1/(4 kappa), "
            "1/fmax and 1/J replaced by divisions (same results to rounding, more cycles)",
            [(SMC, "hgdo_satf(s * d->inv_mu1[i])", "hgdo_satf(s / p->mu1[i])"),
-            (SMC, "hgdo_satf(s * d->inv_mu2[i])", "hgdo_satf(s / p->mu2[i])"),
-            (MIX, "float roll_part = torque_nm[0] * c->derived.inv_4arm;",
+            (MODULES, "hgdo_satf(s * d->inv_mu2[i])", "hgdo_satf(s / p->mu2[i])"),
+            (MODULES, "float roll_part = torque_nm[0] * c->derived.inv_4arm;",
              "float roll_part = torque_nm[0] / (4.0f * c->derived.mix_arm);"),
-            (MIX, "float pitch_part = torque_nm[1] * c->derived.inv_4arm;",
+            (MODULES, "float pitch_part = torque_nm[1] * c->derived.inv_4arm;",
              "float pitch_part = torque_nm[1] / (4.0f * c->derived.mix_arm);"),
-            (MIX, "float yaw_part = torque_nm[2] * c->derived.inv_4kappa;",
+            (MODULES, "float yaw_part = torque_nm[2] * c->derived.inv_4kappa;",
              "float yaw_part = torque_nm[2] / (4.0f * c->params.thrust_to_torque_m);"),
-            (MIX, "    const float inv_fmax = c->derived.inv_motor_thrust_max;\n", ""),
-            (MIX, "motor[i] = force[i] * inv_fmax;", "motor[i] = force[i] / fmax;"),
+            (MODULES, "    const float inv_fmax = c->derived.inv_motor_thrust_max;\n", ""),
+            (MODULES, "motor[i] = force[i] * inv_fmax;", "motor[i] = force[i] / fmax;"),
             (CTRL, "w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];",
              "w2[i] -= c->applied_torque_nm[i] / p->inertia_kgm2[i];")],
            # the cost gate's cycle estimate (branch cost-measure) is what catches this one;
@@ -156,7 +157,7 @@ MUTANTS: List[Mutant] = [
       "const int paper_start = 0;",
       "paper_ude_starts_at_x0_over_tau"),
     m("ref_filter_yaw_not_wrapped", "the yaw reference goes the long way round across pi",
-      OBS, "offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */",
+      MODULES, "offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */",
       "/* yaw offset not wrapped */",
       "ref_filter_yaw_takes_the_short_way"),
     # ---- hgdo_smc.c ----
@@ -164,22 +165,23 @@ MUTANTS: List[Mutant] = [
       SMC, "p->k1[i] * hgdo_satf(s * d->inv_mu1[i])", "p->k1[i] * hgdo_satf(s)",
       "test_lockstep_against_c_core_on_synthetic_flight"),
     m("gyroscopic_term_sign", "f2 of the roll axis with the wrong sign",
-      SMC, "f2[0] = d->f2_coef[0] * eta_dot[1] * eta_dot[2];",
+      MODULES, "f2[0] = d->f2_coef[0] * eta_dot[1] * eta_dot[2];",
       "f2[0] = -d->f2_coef[0] * eta_dot[1] * eta_dot[2];",
       "test_lockstep_against_c_core_on_synthetic_flight"),
     m("yaw_error_not_wrapped", "the attitude law's yaw error is not wrapped to [-pi, pi]",
-      SMC, "e = hgdo_wrap_pi(e); /* yaw error the short way round */",
+      MODULES, "e = hgdo_wrap_pi(e); /* yaw error the short way round */",
       "/* yaw error not wrapped */", "attitude_yaw_error_takes_the_short_way"),
     # ---- hgdo_mixer.c ----
     m("mixer_yaw_sign_m2", "M2 takes -yaw instead of +yaw",
-      MIX, "mix[1] = rp[1] + yaw_part;", "mix[1] = rp[1] - yaw_part;",
+      MODULES, "mix[1] = rp[1] + yaw_part;", "mix[1] = rp[1] - yaw_part;",
       "motor_order_and_signs_follow_the_firmware"),
     m("mixer_collective_upper_bound_halved", "the collective's upper bound counts half the top "
       "motor's share (the final clip then eats the torque)",
-      MIX, "float collective_hi = fmax - mix_max;", "float collective_hi = fmax - 0.5f * mix_max;",
+      MODULES, "float collective_hi = fmax - mix_max;",
+      "float collective_hi = fmax - 0.5f * mix_max;",
       "collective_gives_way_so_the_top_motor_is_exactly_at_fmax"),
     m("mixer_rp_desat_overscaled", "roll/pitch desaturation scales 10 % further than needed",
-      MIX, "float scale = fmax / rp_spread;", "float scale = 0.9f * fmax / rp_spread;",
+      MODULES, "float scale = fmax / rp_spread;", "float scale = 0.9f * fmax / rp_spread;",
       "rp_desaturation_uses_the_whole_motor_range"),
     m("plus_mixer_yaw_torque_sign", "the '+' mixer reports the applied yaw torque negated",
       MIX, "torque_applied_nm[2] = kq_over_kt * (force[0] - force[1] + force[2] - force[3]);",

@@ -1,0 +1,249 @@
+/*
+ * hgdo_modules.h - bodies of the attitude loop's modules, inline (not public).
+ *
+ * hgdo_step's inner tick inlines them (HGDO_INLINE): on the Cortex-M4 each call costs 10-15
+ * instructions of argument passing and register saves, and inline the values stay in
+ * registers from one module to the next. The public functions (hgdo_ref_step,
+ * hgdo_smc_attitude, hgdo_mix_x, and hgdo_observer_update in its common case) are these
+ * bodies.
+ */
+#ifndef HGDO_MODULES_H
+#define HGDO_MODULES_H
+
+#include "hgdo_internal.h"
+
+/* The common case of hgdo_observer_update: an HGDO (also computed, for the logs, when the law
+   ignores it: observer OFF) with a sample before and no resync, dhat+ = a dhat + b w +
+   c (x+ - x) (SPEC 3). 1 if it was this case, else 0 and o is unchanged. */
+HGDO_INLINE int hgdo_observer_update_hgdo(hgdo_observer_t *o, const hgdo_observer_coef_t *k,
+                                          const float x[3], const float w[3])
+{
+    if (!(k->kind <= HGDO_OBSERVER_HGDO && o->initialised == 1)) {
+        return 0;
+    }
+    /* x and the coefficients in locals: every store to o may alias them for the compiler */
+    const float x_now[3] = {x[0], x[1], x[2]};
+    const float a = k->a, b = k->b, c = k->c;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        o->dhat[i] = a * o->dhat[i] + b * w[i] + c * (x_now[i] - o->x_prev[i]);
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        o->x_prev[i] = x_now[i];
+    }
+    return 1;
+}
+
+/* Reference filter step (SPEC 4), hgdo_ref_step; the derivation is in hgdo_observer.c. */
+HGDO_INLINE void hgdo_ref_step_inline(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k,
+                                      const float cmd[3], float value[3], float rate[3],
+                                      float accel[3])
+{
+    /* coefficients in locals: the stores below may alias k as far as the compiler knows */
+    const float phi11 = k->phi11, phi12 = k->phi12, phi21 = k->phi21, phi22 = k->phi22;
+    const float wn_sq = k->wn_sq, two_wn = 2.0f * k->wn;
+    float c[3] = {cmd[0], cmd[1], cmd[2]};
+    float v[3], r[3]; /* r_f and r_f' after the step, kept in registers */
+    if (!f->initialised) {
+        /* Start at the command, at rest: no transient from an arbitrary initial value. */
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            v[i] = c[i];
+            r[i] = 0.0f;
+        }
+        f->initialised = 1;
+    } else {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            float offset = f->value[i] - c[i];
+            if (i == 2) {
+                offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */
+            }
+            float rate_now = f->rate[i];
+            float next_offset = phi11 * offset + phi12 * rate_now;
+            r[i] = phi21 * offset + phi22 * rate_now;
+            v[i] = c[i] + next_offset;
+        }
+        v[2] = hgdo_wrap_pi(v[2]);
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        f->value[i] = v[i];
+        f->rate[i] = r[i];
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        float offset = v[i] - c[i];
+        if (i == 2) {
+            offset = hgdo_wrap_pi(offset);
+        }
+        value[i] = v[i];
+        rate[i] = r[i];
+        accel[i] = -wn_sq * offset - two_wn * r[i];
+    }
+}
+
+/* Attitude law (eq:s, eq:u), hgdo_smc_attitude. */
+HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const float eta_rad[3],
+                                          const float eta_dot_radps[3], const float ref_rad[3],
+                                          const float ref_dot_radps[3],
+                                          const float ref_ddot_radps2[3],
+                                          const float dhat2_radps2[3], hgdo_output_t *out)
+{
+    const hgdo_params_t *p = &c->params;
+    const hgdo_derived_t *d = &c->derived;
+    /* x4 in locals, the results stored at the end: in the step the inputs are fields of out */
+    const float eta_dot[3] = {eta_dot_radps[0], eta_dot_radps[1], eta_dot_radps[2]};
+    /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
+    float f2[3];
+    f2[0] = d->f2_coef[0] * eta_dot[1] * eta_dot[2];
+    f2[1] = d->f2_coef[1] * eta_dot[0] * eta_dot[2];
+    f2[2] = d->f2_coef[2] * eta_dot[0] * eta_dot[1];
+    float s2[3], torque[3];
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        float e = ref_rad[i] - eta_rad[i];
+        if (i == 2) {
+            e = hgdo_wrap_pi(e); /* yaw error the short way round */
+        }
+        float e_dot = ref_dot_radps[i] - eta_dot[i];
+        float lambda = p->lambda2[i];
+        float s = e_dot + lambda * e; /* eq:s */
+        s2[i] = s;
+        /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2 */
+        float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + lambda * e_dot +
+                   p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
+        torque[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->s2[i] = s2[i];
+        out->torque_cmd_nm[i] = torque[i];
+    }
+}
+
+/* X mixer (SPEC 5), hgdo_mix_x; the allocation and its desaturation are in hgdo_mixer.c. */
+HGDO_INLINE void hgdo_forces_to_wrench_x(const hgdo_controller_t *c, const float force[4],
+                                    float *thrust_n, float torque_nm[3])
+{
+    float a = c->derived.mix_arm;
+    float kappa = c->params.thrust_to_torque_m;
+    *thrust_n = force[0] + force[1] + force[2] + force[3];
+    torque_nm[0] = a * (-force[0] - force[1] + force[2] + force[3]);
+    torque_nm[1] = a * (-force[0] + force[1] + force[2] - force[3]);
+    torque_nm[2] = kappa * (-force[0] + force[1] - force[2] + force[3]);
+}
+
+HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_n,
+                                       const float torque_nm[3], float motor[4],
+                                       float *thrust_applied_n, float torque_applied_nm[3])
+{
+    const float fmax = c->params.motor_thrust_max_n;
+    uint32_t flags = 0u;
+    float roll_part = torque_nm[0] * c->derived.inv_4arm;
+    float pitch_part = torque_nm[1] * c->derived.inv_4arm;
+    float yaw_part = torque_nm[2] * c->derived.inv_4kappa;
+
+    /* 1. roll/pitch alone must fit */
+    float rp_spread = 2.0f * (fabsf(roll_part) + fabsf(pitch_part));
+    if (rp_spread > fmax) {
+        float scale = fmax / rp_spread;
+        roll_part *= scale;
+        pitch_part *= scale;
+        flags |= HGDO_FLAG_RP_DESAT;
+    }
+    float rp[4];
+    rp[0] = -roll_part - pitch_part;
+    rp[1] = -roll_part + pitch_part;
+    rp[2] = roll_part + pitch_part;
+    rp[3] = roll_part - pitch_part;
+    /* Rounding is symmetric in sign, so rp[0] = -rp[2] and rp[1] = -rp[3] exactly: each pair
+       that yaw moves together (M1/M3 down, M2/M4 up for Y > 0) lies at +-|rp[2]|, +-|rp[3]|. */
+    const float half_13 = fabsf(rp[2]), half_24 = fabsf(rp[3]);
+
+    /* 2. yaw: only the pairs yaw drives apart can exceed fmax (step 1 made every rp difference
+       fit): spread(rp + s yaw) <= fmax  <=>  up_max - down_min + 2 s |Y| <= fmax, and
+       up_max - down_min = |rp[2]| + |rp[3]| for either sign of Y (max and min of a pair at
+       +-r are |r| and -|r|: the same value and rounding as the max/min of the pair). */
+    float yaw_abs = fabsf(yaw_part);
+    if (yaw_abs > 0.0f) {
+        float room = fmax - (half_24 + half_13);
+        if (2.0f * yaw_abs > room) {
+            yaw_part *= hgdo_clampf(room / (2.0f * yaw_abs), 0.0f, 1.0f);
+            flags |= HGDO_FLAG_YAW_DESAT;
+        }
+    }
+    float mix[4];
+    mix[0] = rp[0] - yaw_part;
+    mix[1] = rp[1] + yaw_part;
+    mix[2] = rp[2] - yaw_part;
+    mix[3] = rp[3] + yaw_part;
+
+    /* 3. collective: shift T/4 so that the lowest motor is >= 0 and the highest <= fmax */
+    float collective = 0.25f * thrust_n;
+    float mix_max, mix_min;
+    if (collective >= 0.0f) {
+        /* Rounding is monotonic: of mix[0] = -rp[2] - Y and mix[2] = rp[2] - Y the larger is
+           |rp[2]| - Y and the smaller -|rp[2]| - Y (mix[1], mix[3]: -+|rp[3]| + Y), so these
+           are the values the max/min of the four would pick. Only the sign of a zero may
+           differ, which changes nothing: fmax - mix_max is fmax either way, and the clamp
+           returns collective_lo only when it exceeds collective >= 0, i.e. is not 0. */
+        mix_max = hgdo_maxf(half_13 - yaw_part, half_24 + yaw_part);
+        mix_min = hgdo_minf(-half_13 - yaw_part, -half_24 + yaw_part);
+    } else {
+        /* a negative thrust command (only from a direct call): the exact max/min, zeros too */
+        mix_max = hgdo_maxf(hgdo_maxf(mix[0], mix[1]), hgdo_maxf(mix[2], mix[3]));
+        mix_min = hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
+    }
+    float collective_lo = -mix_min;
+    float collective_hi = fmax - mix_max;
+    if (collective < collective_lo || collective > collective_hi) {
+        collective = hgdo_clampf(collective, collective_lo, collective_hi);
+        flags |= HGDO_FLAG_THRUST_DESAT;
+    }
+
+    /* The clip to [0, fmax] (it only removes rounding: the steps above already fit the range)
+       and the dead zone, per motor: hgdo_motor_force. With 0 <= fmin < fmax (validated) that
+       is f < fmin -> 0, flagged when fmin > 0 (below 0 the clip makes it 0 first, which the
+       dead zone then flags only if fmin > 0), else min(f, fmax). Rounding is monotonic, so
+       the lowest and the highest force are collective + mix_min and collective + mix_max:
+       they say whether any motor is flagged or changed at all. */
+    float force[4];
+    const float inv_fmax = c->derived.inv_motor_thrust_max;
+    const float fmin = c->params.motor_thrust_min_n;
+    const float force_lo = collective + mix_min, force_hi = collective + mix_max;
+    if (force_lo >= fmin && force_hi <= fmax) {
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            force[i] = collective + mix[i];
+        }
+    } else if (force_hi <= fmax) {
+        /* some motor below fmin (force_lo is not NaN: force_hi is not), none above fmax */
+        if (fmin > 0.0f) {
+            flags |= HGDO_FLAG_DEAD_ZONE;
+        }
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            float f = collective + mix[i];
+            force[i] = (f < fmin) ? 0.0f : f;
+        }
+    } else {
+        if (force_lo < fmin && fmin > 0.0f) {
+            flags |= HGDO_FLAG_DEAD_ZONE;
+        }
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            float f = collective + mix[i];
+            force[i] = (f < fmin) ? 0.0f : ((f > fmax) ? fmax : f);
+        }
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        motor[i] = force[i] * inv_fmax;
+    }
+    hgdo_forces_to_wrench_x(c, force, thrust_applied_n, torque_applied_nm);
+    return flags;
+}
+
+#endif /* HGDO_MODULES_H */

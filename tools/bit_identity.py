@@ -3,9 +3,12 @@
 controller struct after each run, byte for byte against a recording made with a reference
 build.
 
-    # 1. with the reference build of hgdo first on the path (e.g. a copy of main):
+    # 0. the reference build in its own folder, e.g. of main:
+    git clone -q . /tmp/ref && git -C /tmp/ref checkout -q main
+    pip install -q --no-deps --target /tmp/ref_pkg /tmp/ref
+    # 1. record with the reference first on the path (--m4 --m4-source /tmp/ref: also M4):
     PYTHONPATH=/tmp/ref_pkg python tools/bit_identity.py record /tmp/ref.npz
-    # 2. with the build under test:
+    # 2. check the build under test (the installed hgdo; --m4: also M4):
     python tools/bit_identity.py check /tmp/ref.npz
 
 record flies each case closed loop with the reference core (so the inputs are realistic for

@@ -8,8 +8,10 @@
  * hold) and x' integrated exactly, dhat+ = a dhat + (1 - a) w + ((1 - a)/dt) (x+ - x), with
  * a = exp(-dt/eps): the gamma recursion started at gamma0 = -c x0, without the cancellation of
  * gamma + x/eps (x/eps reaches ~1e3 at eps = 0.01, so storing gamma loses ~1e-4 in float32).
+ * The HGDO's update and the reference filter step are in hgdo_modules.h (the step inlines
+ * them); the functions here wrap them.
  */
-#include "hgdo_internal.h"
+#include "hgdo_modules.h"
 
 int32_t hgdo_observer_coef(hgdo_observer_coef_t *k, int32_t kind, float eps_s, float dt_s,
                            int32_t method)
@@ -83,16 +85,25 @@ void hgdo_observer_reset(hgdo_observer_t *o)
 static void hgdo_ude_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                             const float w[3])
 {
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        if (o->initialised) {
-            o->aux[i] = k->ude_x_new * x[i] + k->ude_x_old * o->x_prev[i] + k->a * o->aux[i] -
-                        k->ude_w * w[i];
-        } else {
-            /* consistent: z(0) = x(0), dhat(0) = 0; the paper's start: z(0) = 0 */
-            o->aux[i] = (k->kind == HGDO_OBSERVER_UDE_PAPER) ? 0.0f : x[i];
+    /* coefficients in locals: the stores to o may alias k as far as the compiler knows */
+    const float inv_eps = k->inv_eps;
+    if (o->initialised) {
+        const float x_new = k->ude_x_new, x_old = k->ude_x_old, a = k->a, gain_w = k->ude_w;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            float z = x_new * x[i] + x_old * o->x_prev[i] + a * o->aux[i] - gain_w * w[i];
+            o->aux[i] = z;
+            o->dhat[i] = (x[i] - z) * inv_eps;
         }
-        o->dhat[i] = (x[i] - o->aux[i]) * k->inv_eps;
+    } else {
+        /* consistent: z(0) = x(0), dhat(0) = 0; the paper's start: z(0) = 0 */
+        const int paper_start = k->kind == HGDO_OBSERVER_UDE_PAPER;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            float z = paper_start ? 0.0f : x[i];
+            o->aux[i] = z;
+            o->dhat[i] = (x[i] - z) * inv_eps;
+        }
     }
 }
 
@@ -104,47 +115,58 @@ static void hgdo_ude_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, c
 static void hgdo_eso_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                             const float w[3])
 {
-    const float dt = k->dt;
+    if (!o->initialised) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            o->aux[i] = x[i];
+        }
+        return;
+    }
+    const float dt = k->dt, half_dt_sq = 0.5f * dt * dt;
+    const float l1 = k->eso_l1, l2 = k->eso_l2, l3 = k->eso_l3;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        if (!o->initialised) {
-            o->aux[i] = x[i];
-            continue;
-        }
-        float x_pred = o->aux[i] + dt * (o->dhat[i] - w[i]) + 0.5f * dt * dt * o->dhat_rate[i];
-        float d_pred = o->dhat[i] + dt * o->dhat_rate[i];
+        float rate = o->dhat_rate[i];
+        float x_pred = o->aux[i] + dt * (o->dhat[i] - w[i]) + half_dt_sq * rate;
+        float d_pred = o->dhat[i] + dt * rate;
         float innovation = x[i] - x_pred;
-        o->aux[i] = x_pred + k->eso_l1 * innovation;
-        o->dhat[i] = d_pred + k->eso_l2 * innovation;
-        o->dhat_rate[i] += k->eso_l3 * innovation;
+        o->aux[i] = x_pred + l1 * innovation;
+        o->dhat[i] = d_pred + l2 * innovation;
+        o->dhat_rate[i] = rate + l3 * innovation;
     }
 }
 
 void hgdo_observer_update(hgdo_observer_t *o, const hgdo_observer_coef_t *k, const float x[3],
                           const float w[3])
 {
+    if (hgdo_observer_update_hgdo(o, k, x, w)) {
+        return; /* the common case (hgdo_modules.h) */
+    }
+    /* kind and x in locals: every store to o may alias k and x as far as the compiler knows */
+    const int32_t kind = k->kind;
+    const float x_now[3] = {x[0], x[1], x[2]};
     if (o->initialised == HGDO_OBSERVER_RESYNC) {
         /* re-anchor at x after a gap: the estimate (and the ESO's d') is kept */
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            o->aux[i] = (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER)
-                            ? x[i] - k->eps * o->dhat[i]
-                            : ((k->kind == HGDO_OBSERVER_ESO) ? x[i] : o->aux[i]);
+            o->aux[i] = (kind == HGDO_OBSERVER_UDE || kind == HGDO_OBSERVER_UDE_PAPER)
+                            ? x_now[i] - k->eps * o->dhat[i]
+                            : ((kind == HGDO_OBSERVER_ESO) ? x_now[i] : o->aux[i]);
         }
-    } else if (k->kind == HGDO_OBSERVER_UDE || k->kind == HGDO_OBSERVER_UDE_PAPER) {
-        hgdo_ude_update(o, k, x, w);
-    } else if (k->kind == HGDO_OBSERVER_ESO) {
-        hgdo_eso_update(o, k, x, w);
+    } else if (kind == HGDO_OBSERVER_UDE || kind == HGDO_OBSERVER_UDE_PAPER) {
+        hgdo_ude_update(o, k, x_now, w);
+    } else if (kind == HGDO_OBSERVER_ESO) {
+        hgdo_eso_update(o, k, x_now, w);
     } else if (o->initialised) {
-        /* HGDO (also computed, for the logs, when the law ignores it: observer OFF) */
+        /* HGDO with a state set from outside (initialised neither 0, 1 nor RESYNC) */
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
-            o->dhat[i] = k->a * o->dhat[i] + k->b * w[i] + k->c * (x[i] - o->x_prev[i]);
+            o->dhat[i] = k->a * o->dhat[i] + k->b * w[i] + k->c * (x_now[i] - o->x_prev[i]);
         }
     }
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        o->x_prev[i] = x[i];
+        o->x_prev[i] = x_now[i];
     }
     o->initialised = 1;
 }
@@ -179,41 +201,5 @@ int32_t hgdo_ref_coef(hgdo_ref_coef_t *k, float wn_radps, float dt_s)
 void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float cmd[3],
                    float value[3], float rate[3], float accel[3])
 {
-    /* coefficients in locals: the stores below may alias k as far as the compiler knows */
-    const float phi11 = k->phi11, phi12 = k->phi12, phi21 = k->phi21, phi22 = k->phi22;
-    const float wn_sq = k->wn_sq, two_wn = 2.0f * k->wn;
-    float c[3] = {cmd[0], cmd[1], cmd[2]};
-    if (!f->initialised) {
-        /* Start at the command, at rest: no transient from an arbitrary initial value. */
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            f->value[i] = c[i];
-            f->rate[i] = 0.0f;
-        }
-        f->initialised = 1;
-    } else {
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            float offset = f->value[i] - c[i];
-            if (i == 2) {
-                offset = hgdo_wrap_pi(offset); /* yaw: follow the short way round */
-            }
-            float r = f->rate[i];
-            float next_offset = phi11 * offset + phi12 * r;
-            f->rate[i] = phi21 * offset + phi22 * r;
-            f->value[i] = c[i] + next_offset;
-        }
-        f->value[2] = hgdo_wrap_pi(f->value[2]);
-    }
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        float v = f->value[i], r = f->rate[i];
-        float offset = v - c[i];
-        if (i == 2) {
-            offset = hgdo_wrap_pi(offset);
-        }
-        value[i] = v;
-        rate[i] = r;
-        accel[i] = -wn_sq * offset - two_wn * r;
-    }
+    hgdo_ref_step_inline(f, k, cmd, value, rate, accel);
 }

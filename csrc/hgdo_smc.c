@@ -3,9 +3,10 @@
  * the Euler kinematics x4 = H(eta) omega (eq:H).
  *
  * Errors are e = x_d - x with all gains positive (SPEC 1). The sign function of eq:u is
- * replaced by sat(s/mu), as the paper does in its experiments.
+ * replaced by sat(s/mu), as the paper does in its experiments. The attitude law's body is
+ * hgdo_smc_attitude_inline (hgdo_modules.h), which the step inlines.
  */
-#include "hgdo_internal.h"
+#include "hgdo_modules.h"
 
 /* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
 #define HGDO_MIN_COS_THETA 1.0e-3f
@@ -50,10 +51,11 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     for (int i = 0; i < 3; i++) {
         float e = sp->position_m[i] - m->position_m[i];
         float e_dot = sp->velocity_mps[i] - m->velocity_mps[i];
-        float s = e_dot + p->lambda1[i] * e; /* eq:s */
+        float lambda = p->lambda1[i]; /* once: the store to out may alias p for the compiler */
+        float s = e_dot + lambda * e; /* eq:s */
         out->s1[i] = s;
         /* eq:u: u1 = x1d'' + g - dhat1 + lam1 e1' + k1 sat(s1/mu1) + L1 s1 */
-        u[i] = sp->acceleration_mps2[i] - dhat1_mps2[i] + p->lambda1[i] * e_dot +
+        u[i] = sp->acceleration_mps2[i] - dhat1_mps2[i] + lambda * e_dot +
                p->k1[i] * hgdo_satf(s * d->inv_mu1[i]) + p->gain_l1[i] * s;
     }
     u[2] += p->gravity_mps2;
@@ -98,25 +100,6 @@ void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],
                        const float ref_dot_radps[3], const float ref_ddot_radps2[3],
                        const float dhat2_radps2[3], hgdo_output_t *out)
 {
-    const hgdo_params_t *p = &c->params;
-    const hgdo_derived_t *d = &c->derived;
-    /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
-    float f2[3];
-    f2[0] = d->f2_coef[0] * eta_dot_radps[1] * eta_dot_radps[2];
-    f2[1] = d->f2_coef[1] * eta_dot_radps[0] * eta_dot_radps[2];
-    f2[2] = d->f2_coef[2] * eta_dot_radps[0] * eta_dot_radps[1];
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        float e = ref_rad[i] - eta_rad[i];
-        if (i == 2) {
-            e = hgdo_wrap_pi(e); /* yaw error the short way round */
-        }
-        float e_dot = ref_dot_radps[i] - eta_dot_radps[i];
-        float s = e_dot + p->lambda2[i] * e; /* eq:s */
-        out->s2[i] = s;
-        /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2 */
-        float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + p->lambda2[i] * e_dot +
-                   p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
-        out->torque_cmd_nm[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
-    }
+    hgdo_smc_attitude_inline(c, eta_rad, eta_dot_radps, ref_rad, ref_dot_radps, ref_ddot_radps2,
+                             dhat2_radps2, out);
 }

@@ -133,6 +133,9 @@ foreach(test_src ${HGDO_C_TESTS})
   target_link_libraries(${test_name} PRIVATE hgdo_static)
   add_test(NAME ${test_name} COMMAND ${test_name})
 endforeach()
+# test_fastmath sweeps every float32 of hgdo_sincosf's domain on two threads.
+find_package(Threads REQUIRED)
+target_link_libraries(test_fastmath PRIVATE Threads::Threads)
 
 # Fuzz harnesses (tests/fuzz/README in its CMakeLists.txt), run by ctest in a quick mode.
 add_subdirectory(tests/fuzz)

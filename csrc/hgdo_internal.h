@@ -97,6 +97,8 @@ HGDO_INLINE uint32_t hgdo_magnitude_bits(float x)
     return hgdo_float_bits(x) << 1;
 }
 
+#include "hgdo_fastmath.h" /* hgdo_sincosf: sin and cos of one angle, inline */
+
 /* sin and cos of roll, pitch and yaw, computed once per tick and shared. */
 typedef struct {
     float sphi, cphi;             /**< sin, cos of phi */
@@ -106,12 +108,9 @@ typedef struct {
 
 HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
 {
-    t->sphi = sinf(eta[0]);
-    t->cphi = cosf(eta[0]);
-    t->sth = sinf(eta[1]);
-    t->cth = cosf(eta[1]);
-    t->spsi = sinf(eta[2]);
-    t->cpsi = cosf(eta[2]);
+    hgdo_sincosf(eta[0], &t->sphi, &t->cphi);
+    hgdo_sincosf(eta[1], &t->sth, &t->cth);
+    hgdo_sincosf(eta[2], &t->spsi, &t->cpsi);
 }
 
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */

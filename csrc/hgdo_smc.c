@@ -29,10 +29,8 @@ void hgdo_euler_rates_trig(const hgdo_trig_t *t, const float gyro_radps[3], floa
 void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3])
 {
     hgdo_trig_t t;
-    t.sphi = sinf(eta_rad[0]);
-    t.cphi = cosf(eta_rad[0]);
-    t.sth = sinf(eta_rad[1]);
-    t.cth = cosf(eta_rad[1]);
+    hgdo_sincosf(eta_rad[0], &t.sphi, &t.cphi);
+    hgdo_sincosf(eta_rad[1], &t.sth, &t.cth);
     t.spsi = 0.0f; /* unused by H(eta) */
     t.cpsi = 1.0f;
     hgdo_euler_rates_trig(&t, gyro_radps, eta_dot);
@@ -73,9 +71,11 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
         flags |= HGDO_FLAG_TILT_LIMIT;
     }
     /* 3. eq:u3 with atan2: theta_d, then phi_d */
-    float spsi = sinf(sp->yaw_rad), cpsi = cosf(sp->yaw_rad);
+    float spsi, cpsi, sth_d, cth_d;
+    hgdo_sincosf(sp->yaw_rad, &spsi, &cpsi);
     float theta_d = atan2f(u[0] * cpsi + u[1] * spsi, u[2]);
-    float phi_d = atan2f(cosf(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
+    hgdo_sincosf(theta_d, &sth_d, &cth_d); /* |theta_d| <= pi (atan2); sth_d is not used */
+    float phi_d = atan2f(cth_d * (u[0] * spsi - u[1] * cpsi), u[2]);
     /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped */
     float thrust = p->mass_kg * sqrtf(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {

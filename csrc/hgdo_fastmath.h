@@ -1,0 +1,103 @@
+/*
+ * hgdo_fastmath.h - sin and cos of one float32 angle, inline, for the core's per-tick paths
+ * (included by hgdo_internal.h; not public).
+ *
+ * hgdo_sincosf(x) returns sin(x) and cos(x) from one shared range reduction, in float32
+ * arithmetic only. Accuracy, measured against double-precision sin/cos on every float32 with
+ * |x| <= HGDO_SINCOS_MAX_RAD, both signs (tests/c/test_fastmath.c): see that test's output and
+ * the README ("Testing"). Outside that domain (and for NaN, +-Inf) both results are NaN: the
+ * reduction below is exact only while |k| < 128, so the domain is enforced, not assumed.
+ *
+ * fmaf is one VFMA on the Cortex-M4 (fpv4-sp-d16) and an exactly rounded libm call on a host
+ * without FMA; every operation is a single IEEE-754 rounding (-ffp-contract=off), so the host
+ * and the target return the same bits.
+ *
+ * Method:
+ *  1. k = nearest integer to x 2/pi: fmaf(x, 2/pi, 1.5 2^23) rounds x 2/pi to an integer in
+ *     the float's low mantissa bits (k mod 4 is the quadrant), no float-to-int conversion.
+ *  2. Cody-Waite reduction r = x - k pi/2 with pi/2 = P1 + P2 + P3: P1 (pi/2 rounded down to
+ *     float) times k is subtracted by one fmaf, exactly (k != 0 needs |x| >= pi/4, so x and
+ *     k P1 are multiples of 2^-24 and |r| < 1 fits 24 bits); P2 has 17 significant bits, so
+ *     k P2 is exact for |k| < 128; r1 - k P2 rounds to rh and its rounding error is recovered
+ *     exactly ((r1 - rh) - k P2: either rh is exact, or |rh| >= 2^-16 and Sterbenz applies);
+ *     rl = that error - k P3. rh + rl is r to about 2^-58 absolute; the float32 closest to a
+ *     multiple of pi/2 in the domain leaves |r| >= 1.19e-8 (x = 4.712389, k = 3).
+ *  3. On |r| <= pi/4 (+1e-4): sin r = r + r^3 S(r^2), cos r = 1 - r^2/2 + r^4 C(r^2), minimax
+ *     polynomials fitted for relative error with each coefficient rounded to float32 and the
+ *     rest refitted (tools/fastmath_coefficients.py): 1.6e-10 and 1.2e-10 relative. cos
+ *     computes 1 - r^2/2 compensated (r^2/2 as an exact product pair, 1 - hz by Fast2Sum), and
+ *     both fold in rl to first order (sin: rl cos rh, cos: -rl sin rh).
+ *  4. The quadrant swaps sin and cos and flips signs on the bit patterns (branch-free).
+ */
+#ifndef HGDO_FASTMATH_H
+#define HGDO_FASTMATH_H
+
+#include <math.h>
+#include <stdint.h>
+
+/* Largest |x| (rad) hgdo_sincosf evaluates; the core's angle inputs are limited to 100 rad. */
+#define HGDO_SINCOS_MAX_RAD 128.0f
+
+#define HGDO_TWO_OVER_PI_F 0x1.45f306p-1f
+#define HGDO_ROUND_SHIFT_F 0x1.8p23f      /* 1.5 2^23: adding it rounds |v| < 2^22 to integer */
+#define HGDO_PIO2_P1_F 0x1.921fb4p+0f     /* pi/2 rounded down to float32 */
+#define HGDO_PIO2_P2_F 0x1.4442p-24f      /* next 17 bits of pi/2 (k P2 exact for |k| < 128) */
+#define HGDO_PIO2_P3_F 0x1.a308d4p-41f    /* the rest, rounded; pi/2 - P1 - P2 - P3 = -2.5e-20 */
+
+/* sin r = r + r^3 (S1 + S2 z + S3 z^2 + S4 z^3), z = r^2, |r| <= 0.7854 */
+#define HGDO_SIN_S1_F -0x1.555556p-3f
+#define HGDO_SIN_S2_F 0x1.111174p-7f
+#define HGDO_SIN_S3_F -0x1.a05954p-13f
+#define HGDO_SIN_S4_F 0x1.7c2c4ep-19f
+/* cos r = 1 - z/2 + z^2 (C1 + C2 z + C3 z^2) */
+#define HGDO_COS_C1_F 0x1.55554ap-5f
+#define HGDO_COS_C2_F -0x1.6c0c28p-10f
+#define HGDO_COS_C3_F 0x1.99e80cp-16f
+
+HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
+{
+    union {
+        uint32_t u;
+        float f;
+    } v;
+    v.u = u;
+    return v.f;
+}
+
+/* sin(x) and cos(x); NaN for |x| > HGDO_SINCOS_MAX_RAD, NaN or +-Inf. */
+HGDO_INLINE void hgdo_sincosf(float x, float *sin_out, float *cos_out)
+{
+    if (hgdo_magnitude_bits(x) > hgdo_magnitude_bits(HGDO_SINCOS_MAX_RAD)) {
+        x = NAN;
+    }
+    /* 1. k and the quadrant */
+    float shifted = fmaf(x, HGDO_TWO_OVER_PI_F, HGDO_ROUND_SHIFT_F);
+    uint32_t quadrant = hgdo_float_bits(shifted);
+    float k = shifted - HGDO_ROUND_SHIFT_F;
+    /* 2. r = rh + rl = x - k pi/2 */
+    float r1 = fmaf(-k, HGDO_PIO2_P1_F, x);
+    float kp2 = k * HGDO_PIO2_P2_F;
+    float rh = r1 - kp2;
+    float rl = fmaf(-k, HGDO_PIO2_P3_F, (r1 - rh) - kp2);
+    /* 3. polynomials; r^2 and r^3 as exact pairs (z + z_lo, r3 + r3_lo), r^2/2 = hz + hz_lo */
+    float z = rh * rh;
+    float z_lo = fmaf(rh, rh, -z);
+    float hz = 0.5f * z;
+    float hz_lo = 0.5f * z_lo;
+    float r3 = rh * z;
+    float r3_lo = fmaf(rh, z_lo, fmaf(rh, z, -r3));
+    float ps = fmaf(fmaf(fmaf(HGDO_SIN_S4_F, z, HGDO_SIN_S3_F), z, HGDO_SIN_S2_F), z,
+                    HGDO_SIN_S1_F);
+    float sin_r = rh + fmaf(r3, ps, fmaf(r3_lo, HGDO_SIN_S1_F, fmaf(-hz, rl, rl)));
+    float pc = fmaf(fmaf(HGDO_COS_C3_F, z, HGDO_COS_C2_F), z, HGDO_COS_C1_F);
+    float w = 1.0f - hz;
+    float w_err = (1.0f - w) - hz;          /* Fast2Sum: 1 - hz = w + w_err exactly */
+    float cos_r = w + fmaf(z * z, pc, fmaf(-rh, rl, w_err - hz_lo));
+    /* 4. quadrant: odd swaps sin and cos; sin flips sign in quadrants 2, 3, cos in 1, 2 */
+    float s = (quadrant & 1u) ? cos_r : sin_r;
+    float c = (quadrant & 1u) ? sin_r : cos_r;
+    *sin_out = hgdo_float_of_bits(hgdo_float_bits(s) ^ ((quadrant & 2u) << 30));
+    *cos_out = hgdo_float_of_bits(hgdo_float_bits(c) ^ (((quadrant + 1u) & 2u) << 30));
+}
+
+#endif /* HGDO_FASTMATH_H */

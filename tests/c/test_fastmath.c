@@ -1,0 +1,275 @@
+/*
+ * hgdo_sincosf (csrc/hgdo_fastmath.h) on EVERY float32 of its domain |x| <= 128 rad, both
+ * signs, denormals and zeros included (2 x 1 124 073 473 arguments), against double-precision
+ * sin/cos: prints the maximum error in ulp of the float32 result and the fraction correctly
+ * rounded (equal to the double result rounded to float32), and asserts both against the
+ * figures the README states. Then the domain guard (NaN outside), and on x86-64 that the FMA
+ * instruction and libm's fmaf give the same bits (the Cortex-M4's VFMA is that same IEEE-754
+ * operation).
+ *
+ * The sweep is split over two threads; x86-64 hosts with FMA run it with the instruction
+ * (function multiversioning), others through libm's fmaf (slower, same bits).
+ */
+#define _GNU_SOURCE
+#include <math.h>
+#include <pthread.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "check.h"
+#include "hgdo_internal.h"
+
+/* The stated accuracy (README "Testing"): maximum error in ulp over the whole domain, and the
+   smallest fraction of correctly rounded results over |x| >= pi/4, where the reduction is
+   active (below pi/4 almost every float is tiny and trivially correct). Both are the measured
+   figures of this exhaustive sweep, rounded up: the sweep is deterministic. */
+#define STATED_MAX_ULP 0.64
+#define STATED_MIN_CORRECT_REDUCED 0.986
+
+typedef struct {
+    double max_ulp;
+    float max_at;
+    uint64_t correct, count;                  /* whole domain */
+    uint64_t correct_reduced, count_reduced;  /* |x| >= pi/4 */
+} err_stats_t;
+
+typedef struct {
+    uint32_t first_bits, last_bits, stride_chunks, chunk;
+    err_stats_t sin, cos;
+} sweep_job_t;
+
+static float from_bits(uint32_t u)
+{
+    float f;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
+
+/* 1/ulp of a float32 in the binade of the exact value y, 2^(23 - e) with e >= -126, built
+   from the bits of y (a power of 2, so err * inverse is exact; no frexp call in the sweep) */
+static double inverse_ulp_of(double y)
+{
+    uint64_t bits;
+    memcpy(&bits, &y, sizeof bits);
+    int64_t binade = (int64_t)((bits >> 52) & 0x7ffu) - 1023;
+    if (binade < -126) {
+        binade = -126;
+    }
+    uint64_t inv_bits = (uint64_t)(23 - binade + 1023) << 52;
+    double inv;
+    memcpy(&inv, &inv_bits, sizeof inv);
+    return inv;
+}
+
+static inline void account(err_stats_t *st, float got, double want, float x, int reduced)
+{
+    double err = fabs((double)got - want) * inverse_ulp_of(want);
+    int correct = (got == (float)want);
+    if (!(err <= st->max_ulp)) { /* NaN counts as the worst */
+        st->max_ulp = isnan(err) ? (double)INFINITY : err;
+        st->max_at = x;
+    }
+    st->correct += (uint64_t)correct;
+    st->count++;
+    st->correct_reduced += (uint64_t)(correct & reduced);
+    st->count_reduced += (uint64_t)reduced;
+}
+
+/* hgdo_sincosf on a block of arguments: the plain build (libm fmaf on x86-64 without -mfma)
+   and, where the CPU has them, AVX2 + FMA with the loop vectorized (8 arguments per
+   instruction: float32 ops that produce subnormals are slow on x86, per instruction). Both
+   are the same IEEE-754 single-rounding operations; fma_instruction_and_libm_agree checks it. */
+#define BLOCK 1024
+
+typedef void (*sincos_block_fn)(const float *x, float *s, float *c);
+
+static void sincos_block_plain(const float *x, float *s, float *c)
+{
+    for (int i = 0; i < BLOCK; i++) {
+        hgdo_sincosf(x[i], &s[i], &c[i]);
+    }
+}
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define HAVE_FMA_VARIANT 1
+__attribute__((target("avx2,fma"), optimize("O3"))) static void
+sincos_block_fma(const float *x, float *s, float *c)
+{
+    for (int i = 0; i < BLOCK; i++) {
+        hgdo_sincosf(x[i], &s[i], &c[i]);
+    }
+}
+
+static int use_fma_instruction(void)
+{
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+#else
+#define HAVE_FMA_VARIANT 0
+static int use_fma_instruction(void)
+{
+    return 0;
+}
+#endif
+
+static sincos_block_fn sweep_kernel(void)
+{
+#if HAVE_FMA_VARIANT
+    if (use_fma_instruction()) {
+        return sincos_block_fma;
+    }
+#endif
+    return sincos_block_plain;
+}
+
+static void *sweep_thread(void *arg)
+{
+    sweep_job_t *job = (sweep_job_t *)arg;
+    sincos_block_fn kernel = sweep_kernel();
+    float x[BLOCK], xn[BLOCK], s[BLOCK], c[BLOCK], sn[BLOCK], cn[BLOCK];
+    const uint64_t chunk_len = 1u << 16;
+    for (uint64_t start = (uint64_t)job->first_bits + (uint64_t)job->chunk * chunk_len;
+         start <= job->last_bits; start += (uint64_t)job->stride_chunks * chunk_len) {
+        uint64_t end = start + chunk_len - 1u;
+        if (end > job->last_bits) {
+            end = job->last_bits;
+        }
+        for (uint64_t block = start; block <= end; block += BLOCK) {
+            int n = (end - block + 1u < BLOCK) ? (int)(end - block + 1u) : BLOCK;
+            for (int i = 0; i < BLOCK; i++) { /* a short last block repeats its last x */
+                x[i] = from_bits((uint32_t)(block + (uint64_t)(i < n ? i : n - 1)));
+                xn[i] = -x[i];
+            }
+            kernel(x, s, c);
+            kernel(xn, sn, cn);
+            for (int i = 0; i < n; i++) {
+                double s_ref, c_ref;
+                sincos((double)x[i], &s_ref, &c_ref);
+                int reduced = x[i] >= 0.78539816f;
+                account(&job->sin, s[i], s_ref, x[i], reduced);
+                account(&job->cos, c[i], c_ref, x[i], reduced);
+                account(&job->sin, sn[i], -s_ref, xn[i], reduced);
+                account(&job->cos, cn[i], c_ref, xn[i], reduced);
+            }
+        }
+    }
+    return NULL;
+}
+
+static void merge(err_stats_t *into, const err_stats_t *from)
+{
+    if (from->max_ulp > into->max_ulp) {
+        into->max_ulp = from->max_ulp;
+        into->max_at = from->max_at;
+    }
+    into->correct += from->correct;
+    into->count += from->count;
+    into->correct_reduced += from->correct_reduced;
+    into->count_reduced += from->count_reduced;
+}
+
+static void report(const char *name, const err_stats_t *st)
+{
+    printf("%s: %llu arguments, max error %.4f ulp at x = %.9g (0x%08x); correctly rounded "
+           "%.6f overall, %.6f of %llu with |x| >= pi/4\n",
+           name, (unsigned long long)st->count, st->max_ulp, (double)st->max_at,
+           (unsigned)hgdo_float_bits(st->max_at), (double)st->correct / (double)st->count,
+           (double)st->correct_reduced / (double)st->count_reduced,
+           (unsigned long long)st->count_reduced);
+    CHECK(st->max_ulp <= STATED_MAX_ULP);
+    CHECK((double)st->correct_reduced >= STATED_MIN_CORRECT_REDUCED * (double)st->count_reduced);
+}
+
+static uint32_t sweep_first_bits = 0u, sweep_last_bits = 0u;
+
+static void exhaustive_sweep_of_the_domain(void)
+{
+    enum { N_THREADS = 2 };
+    sweep_job_t jobs[N_THREADS];
+    pthread_t threads[N_THREADS];
+    memset(jobs, 0, sizeof jobs);
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        jobs[t].first_bits = sweep_first_bits; /* +0 (and -0 through the sign loop) */
+        jobs[t].last_bits = sweep_last_bits;
+        jobs[t].stride_chunks = N_THREADS;
+        jobs[t].chunk = t;
+        CHECK(pthread_create(&threads[t], NULL, sweep_thread, &jobs[t]) == 0);
+    }
+    err_stats_t sin_all = {0}, cos_all = {0};
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        CHECK(pthread_join(threads[t], NULL) == 0);
+        merge(&sin_all, &jobs[t].sin);
+        merge(&cos_all, &jobs[t].cos);
+    }
+    printf("sweep with %s\n", use_fma_instruction() ? "AVX2 + FMA" : "the plain build");
+    /* every float32 with |x| <= 128, each sign: bits 0 .. bits(128) */
+    CHECK(sin_all.count == 2ull * ((uint64_t)sweep_last_bits - sweep_first_bits + 1u));
+    report("sin", &sin_all);
+    report("cos", &cos_all);
+}
+
+static void outside_the_domain_is_nan(void)
+{
+    const float bad[] = {nextafterf(HGDO_SINCOS_MAX_RAD, INFINITY), 200.0f, 1.0e6f, 3.0e38f,
+                         INFINITY, NAN};
+    for (unsigned i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        for (int sign = -1; sign <= 1; sign += 2) {
+            float s = 0.0f, c = 0.0f;
+            hgdo_sincosf((float)sign * bad[i], &s, &c);
+            CHECK(isnan(s) && isnan(c));
+        }
+    }
+    float s, c;
+    hgdo_sincosf(HGDO_SINCOS_MAX_RAD, &s, &c); /* the bound itself is inside */
+    CHECK(fabs((double)s - sin(128.0)) < 1e-7 && fabs((double)c - cos(128.0)) < 1e-7);
+}
+
+/* x86-64: the vectorized FMA-instruction kernel of the sweep and the plain build (libm's fmaf,
+   the library's path without -mfma) return the same bits on every 251st float32 of the
+   domain, both signs. */
+static void fma_instruction_and_libm_agree(void)
+{
+#if HAVE_FMA_VARIANT
+    if (!use_fma_instruction()) {
+        printf("no AVX2/FMA on this host: identity check skipped\n");
+        return;
+    }
+    uint64_t differ = 0, n = 0;
+    float x[BLOCK], s1[BLOCK], c1[BLOCK], s2[BLOCK], c2[BLOCK];
+    const uint32_t last = hgdo_float_bits(HGDO_SINCOS_MAX_RAD);
+    for (uint64_t u = 0; u <= last; u += 251u * BLOCK / 2u) {
+        for (int i = 0; i < BLOCK; i++) {
+            uint64_t v = u + 251u * (uint64_t)(i / 2);
+            x[i] = from_bits((uint32_t)(v <= last ? v : last) | ((uint32_t)(i & 1) << 31));
+        }
+        sincos_block_plain(x, s1, c1);
+        sincos_block_fma(x, s2, c2);
+        for (int i = 0; i < BLOCK; i++) {
+            differ += (hgdo_float_bits(s1[i]) != hgdo_float_bits(s2[i])) +
+                      (hgdo_float_bits(c1[i]) != hgdo_float_bits(c2[i]));
+        }
+        n += BLOCK;
+    }
+    printf("libm fmaf vs vectorized FMA instruction: %llu of %llu arguments differ\n",
+           (unsigned long long)differ, (unsigned long long)n);
+    CHECK(differ == 0u);
+#endif
+}
+
+/* No arguments: the whole domain. "test_fastmath FIRST LAST" (float32 bit patterns, hex)
+   sweeps that range only, for development; the stated figures hold for the whole domain. */
+int main(int argc, char **argv)
+{
+    sweep_last_bits = hgdo_float_bits(HGDO_SINCOS_MAX_RAD);
+    if (argc == 3) {
+        sweep_first_bits = (uint32_t)strtoul(argv[1], NULL, 16);
+        sweep_last_bits = (uint32_t)strtoul(argv[2], NULL, 16);
+    }
+    RUN_TEST(outside_the_domain_is_nan);
+    RUN_TEST(fma_instruction_and_libm_agree);
+    RUN_TEST(exhaustive_sweep_of_the_domain);
+    return check_summary();
+}

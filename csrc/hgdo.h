@@ -430,6 +430,8 @@ uint32_t hgdo_mix_plus(const hgdo_controller_t *c, float thrust_n, const float t
 /**
  * Position loop alone (SPEC 4, eq:s, eq:u, eq:u3): from the measurement, the setpoint and the
  * estimate the law uses, writes out->s1, u1_mps2, eta_cmd_rad, thrust_cmd_n. Returns flags.
+ * A yaw setpoint beyond +-128 rad (hgdo_sincosf's domain; hgdo_step limits it to 100) gives
+ * NaN roll and pitch commands.
  */
 uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t *m,
                            const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
@@ -444,7 +446,8 @@ void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],
                        const float ref_dot_radps[3], const float ref_ddot_radps2[3],
                        const float dhat2_radps2[3], hgdo_output_t *out);
 
-/** x4 = H(eta) omega (eq:H); cos(theta) is kept away from 0 so the result stays finite. */
+/** x4 = H(eta) omega (eq:H); cos(theta) is kept away from 0 so the result stays finite.
+    sin/cos are the core's hgdo_sincosf: an angle beyond +-128 rad (or NaN/Inf) gives NaN. */
 void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3]);
 
 /** sizeof of the public structs as compiled into the library, for the bindings' check. */

@@ -64,12 +64,13 @@ HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
     return v.f;
 }
 
-/* sin(x) and cos(x); NaN for |x| > HGDO_SINCOS_MAX_RAD, NaN or +-Inf. */
-HGDO_INLINE void hgdo_sincosf(float x, float *sin_out, float *cos_out)
+/*
+ * sin(x) and cos(x) for |x| <= HGDO_SINCOS_MAX_RAD (NaN in, NaN out), without the domain
+ * check: only for arguments whose range the caller has enforced (hgdo_trig_of, reached only
+ * after hgdo_step's input check limited the angles to HGDO_LIMIT_ANGLE_RAD = 100 rad).
+ */
+HGDO_INLINE void hgdo_sincosf_in_domain(float x, float *sin_out, float *cos_out)
 {
-    if (hgdo_magnitude_bits(x) > hgdo_magnitude_bits(HGDO_SINCOS_MAX_RAD)) {
-        x = NAN;
-    }
     /* 1. k and the quadrant */
     float shifted = fmaf(x, HGDO_TWO_OVER_PI_F, HGDO_ROUND_SHIFT_F);
     uint32_t quadrant = hgdo_float_bits(shifted);
@@ -98,6 +99,15 @@ HGDO_INLINE void hgdo_sincosf(float x, float *sin_out, float *cos_out)
     float c = (quadrant & 1u) ? sin_r : cos_r;
     *sin_out = hgdo_float_of_bits(hgdo_float_bits(s) ^ ((quadrant & 2u) << 30));
     *cos_out = hgdo_float_of_bits(hgdo_float_bits(c) ^ (((quadrant + 1u) & 2u) << 30));
+}
+
+/* sin(x) and cos(x); NaN for |x| > HGDO_SINCOS_MAX_RAD, NaN or +-Inf. */
+HGDO_INLINE void hgdo_sincosf(float x, float *sin_out, float *cos_out)
+{
+    if (hgdo_magnitude_bits(x) > hgdo_magnitude_bits(HGDO_SINCOS_MAX_RAD)) {
+        x = NAN;
+    }
+    hgdo_sincosf_in_domain(x, sin_out, cos_out);
 }
 
 #endif /* HGDO_FASTMATH_H */

@@ -106,11 +106,13 @@ typedef struct {
     float spsi, cpsi;             /**< sin, cos of psi */
 } hgdo_trig_t;
 
+/* Called only by the inner tick, which hgdo_step reaches only after its input check limited
+   every angle to |eta| <= HGDO_LIMIT_ANGLE_RAD (100 rad, inside hgdo_sincosf's domain). */
 HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
 {
-    hgdo_sincosf(eta[0], &t->sphi, &t->cphi);
-    hgdo_sincosf(eta[1], &t->sth, &t->cth);
-    hgdo_sincosf(eta[2], &t->spsi, &t->cpsi);
+    hgdo_sincosf_in_domain(eta[0], &t->sphi, &t->cphi);
+    hgdo_sincosf_in_domain(eta[1], &t->sth, &t->cth);
+    hgdo_sincosf_in_domain(eta[2], &t->spsi, &t->cpsi);
 }
 
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */

@@ -74,7 +74,7 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     float spsi, cpsi, sth_d, cth_d;
     hgdo_sincosf(sp->yaw_rad, &spsi, &cpsi);
     float theta_d = atan2f(u[0] * cpsi + u[1] * spsi, u[2]);
-    hgdo_sincosf(theta_d, &sth_d, &cth_d); /* |theta_d| <= pi (atan2); sth_d is not used */
+    hgdo_sincosf_in_domain(theta_d, &sth_d, &cth_d); /* atan2: |theta_d| <= pi or NaN */
     float phi_d = atan2f(cth_d * (u[0] * spsi - u[1] * cpsi), u[2]);
     /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped */
     float thrust = p->mass_kg * sqrtf(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);

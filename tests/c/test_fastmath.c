@@ -227,6 +227,42 @@ static void outside_the_domain_is_nan(void)
     CHECK(fabs((double)s - sin(128.0)) < 1e-7 && fabs((double)c - cos(128.0)) < 1e-7);
 }
 
+/* The public entry points that take an unchecked angle keep the domain: NaN, never a wrong
+   number, beyond +-128 rad; inside it they match double-precision H(eta) to float rounding. */
+static void public_entry_points_enforce_the_domain(void)
+{
+    const float gyro[3] = {0.3f, -0.2f, 0.1f};
+    float eta_dot[3];
+    const float inside[3] = {0.4f, -0.3f, 2.0f};
+    hgdo_euler_rates(inside, gyro, eta_dot);
+    double yaw_rate = (sin(0.4) * -0.2 + cos(0.4) * 0.1) / cos(-0.3);
+    CHECK(fabs((double)eta_dot[2] - yaw_rate) < 1e-6); /* a few float32 roundings of ~0.1 */
+    const float outside[3] = {129.0f, -0.3f, 0.0f};
+    hgdo_euler_rates(outside, gyro, eta_dot);
+    CHECK(isnan(eta_dot[0]) && isnan(eta_dot[1]) && isnan(eta_dot[2]));
+
+    hgdo_params_t p;
+    hgdo_params_preset(&p, HGDO_PRESET_CRAZYFLIE);
+    hgdo_controller_t c;
+    CHECK(hgdo_init(&c, &p) == HGDO_OK);
+    hgdo_measurement_t m;
+    hgdo_setpoint_t sp;
+    memset(&m, 0, sizeof m);
+    memset(&sp, 0, sizeof sp);
+    sp.mode = HGDO_MODE_POSITION;
+    sp.position_m[0] = 0.5f; /* a tilt command, so both angles depend on the yaw */
+    sp.position_m[1] = -0.3f;
+    const float dhat[3] = {0.0f, 0.0f, 0.0f};
+    hgdo_output_t out;
+    sp.yaw_rad = 1.0f;
+    hgdo_smc_position(&c, &m, &sp, dhat, &out);
+    CHECK(isfinite(out.eta_cmd_rad[0]) && isfinite(out.eta_cmd_rad[1]));
+    CHECK(out.eta_cmd_rad[0] != 0.0f && out.eta_cmd_rad[1] != 0.0f);
+    sp.yaw_rad = 129.0f;
+    hgdo_smc_position(&c, &m, &sp, dhat, &out);
+    CHECK(isnan(out.eta_cmd_rad[0]) && isnan(out.eta_cmd_rad[1]));
+}
+
 /* x86-64: the vectorized FMA-instruction kernel of the sweep and the plain build (libm's fmaf,
    the library's path without -mfma) return the same bits on every 251st float32 of the
    domain, both signs. */
@@ -269,6 +305,7 @@ int main(int argc, char **argv)
         sweep_last_bits = (uint32_t)strtoul(argv[2], NULL, 16);
     }
     RUN_TEST(outside_the_domain_is_nan);
+    RUN_TEST(public_entry_points_enforce_the_domain);
     RUN_TEST(fma_instruction_and_libm_agree);
     RUN_TEST(exhaustive_sweep_of_the_domain);
     return check_summary();

@@ -133,9 +133,15 @@ foreach(test_src ${HGDO_C_TESTS})
   target_link_libraries(${test_name} PRIVATE hgdo_static)
   add_test(NAME ${test_name} COMMAND ${test_name})
 endforeach()
-# test_fastmath sweeps every float32 of hgdo_sincosf's domain on two threads.
+# test_fastmath sweeps every float32 of hgdo_sincosf's domain on two threads (about 20 s on
+# 2 free cores). Under the sanitizers it sweeps [0.5, 128] rad only (every reduced argument;
+# the plain build covers the rest): instrumented, the subnormal range would take minutes.
 find_package(Threads REQUIRED)
 target_link_libraries(test_fastmath PRIVATE Threads::Threads)
+if(HGDO_SANITIZE)
+  set_tests_properties(test_fastmath PROPERTIES DISABLED TRUE)
+  add_test(NAME test_fastmath_reduced COMMAND test_fastmath 3f000000 43000000)
+endif()
 
 # Fuzz harnesses (tests/fuzz/README in its CMakeLists.txt), run by ctest in a quick mode.
 add_subdirectory(tests/fuzz)

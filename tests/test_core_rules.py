@@ -55,7 +55,7 @@ def test_no_heap_and_no_double_libm():
 
 
 def test_core_includes_only_its_own_and_standard_headers():
-    allowed = {"hgdo.h", "hgdo_internal.h", "stdint.h", "stddef.h", "math.h"}
+    allowed = {"hgdo.h", "hgdo_internal.h", "hgdo_fastmath.h", "stdint.h", "stddef.h", "math.h"}
     for path in SOURCES:
         for inc in re.findall(r'#include\s*[<"]([^>"]+)[>"]', path.read_text()):
             assert inc in allowed, f"{path.name} includes {inc}"

@@ -119,6 +119,8 @@ HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
     return v.f;
 }
 
+#include "hgdo_fastmath.h" /* hgdo_sincosf: sin and cos of one angle, inline */
+
 /* sin and cos of roll, pitch and yaw, computed once per tick and shared. */
 typedef struct {
     float sphi, cphi;             /**< sin, cos of phi */
@@ -126,14 +128,13 @@ typedef struct {
     float spsi, cpsi;             /**< sin, cos of psi */
 } hgdo_trig_t;
 
+/* Called only by the inner tick, which hgdo_step reaches only after its input check limited
+   every angle to |eta| <= HGDO_LIMIT_ANGLE_RAD (100 rad, inside hgdo_sincosf's domain). */
 HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
 {
-    t->sphi = sinf(eta[0]);
-    t->cphi = cosf(eta[0]);
-    t->sth = sinf(eta[1]);
-    t->cth = cosf(eta[1]);
-    t->spsi = sinf(eta[2]);
-    t->cpsi = cosf(eta[2]);
+    hgdo_sincosf_in_domain(eta[0], &t->sphi, &t->cphi);
+    hgdo_sincosf_in_domain(eta[1], &t->sth, &t->cth);
+    hgdo_sincosf_in_domain(eta[2], &t->spsi, &t->cpsi);
 }
 
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */

@@ -417,3 +417,25 @@ def test_cycle_mean_is_exact_over_each_one_second_window(fw):
             assert fw.get_log("hgdo.cycMean") == np.float32(np.float32(sum(window)) /
                                                             np.float32(1000.0))
     assert fw.get_log("hgdo.cycMax") == max(cycles)
+
+
+def test_a_setpoint_the_core_does_not_read_is_not_kept(fw):
+    # steady hover, then the client switches setpoint style off the outer grid (absolute x/y:
+    # still position mode, other modes) with a NaN velocity: the core reads only the mode on
+    # that tick, so the tick is accepted, and the adapter keeps nothing it converted; the next
+    # outer tick reads the setpoint and faults
+    hover_state(fw)
+    hover_stream_setpoint(fw)
+    for tick in range(1, 102):
+        fw.step(tick)
+    kept = fw.core_setpoint()
+    fwm.fill_setpoint(fw.setpoint, Setpoint.hover((0.0, 0.0, 0.5)))  # x/y/z modeAbs
+    fw.setpoint.velocity.x = float("nan")
+    for tick in range(102, 110):       # inner-only and skipped ticks: nothing of it is read
+        fw.step(tick)
+        assert fw.get_log("hgdo.status") == lib.HGDO_OK, tick
+        assert fw.core_setpoint() == kept, tick
+        assert_adapter_state_finite()
+    fw.step(110)                       # the outer tick reads it
+    assert fw.get_log("hgdo.status") == lib.HGDO_ERR_INPUT
+    assert_adapter_state_finite()

@@ -410,7 +410,8 @@ static inline uint32_t magnitude_bits(float x)
     return bits << 1;
 }
 
-static bool attitude_valid(const attitude_t *a)
+/* Inline: every step that reads the state checks it, and the call cost 5 instructions. */
+static inline __attribute__((always_inline)) bool attitude_valid(const attitude_t *a)
 {
     const uint32_t roll_yaw_limit = magnitude_bits(ATTITUDE_ROLL_YAW_LIMIT_DEG);
     return magnitude_bits(a->roll) <= roll_yaw_limit &&
@@ -647,9 +648,11 @@ static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint
 
 static bool wrench_finite(const hgdo_output_t *o)
 {
-    /* the applied wrench of a mixer on clamped motor forces: far inside these bounds */
-    return finite_abs_below(o->thrust_n, 1.0e3f) && finite_abs_below(o->torque_nm[0], 1.0e3f) &&
-           finite_abs_below(o->torque_nm[1], 1.0e3f) && finite_abs_below(o->torque_nm[2], 1.0e3f);
+    /* the applied wrench of a mixer on clamped motor forces: far inside these bounds; compared
+       on the bit patterns (magnitude_bits: exact, false for NaN), no VCMP/VMRS pairs */
+    const uint32_t limit = magnitude_bits(1.0e3f);
+    return magnitude_bits(o->thrust_n) <= limit && magnitude_bits(o->torque_nm[0]) <= limit &&
+           magnitude_bits(o->torque_nm[1]) <= limit && magnitude_bits(o->torque_nm[2]) <= limit;
 }
 
 static inline __attribute__((always_inline)) void write_control(const hgdo_adapter_t *self,
@@ -937,8 +940,13 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
                between calls (the stock PID controller writes it at 500 Hz only) */
             hgdo_hold_unread_tick(&st->ctrl, &st->out);
             self->logs.flags = 0u; /* the held output's flags, as the core gives them */
-            self->stab.rejected_at_last_step = self->param_side.rejected;
-            update_rejected_log(self); /* a write rejected by the param task shows at once */
+            uint32_t rejected = self->param_side.rejected;
+            if (rejected != self->stab.rejected_at_last_step) {
+                /* a write the param task rejected shows at once (an apply, which the stab task
+                   can reject, makes the step convert whole) */
+                self->stab.rejected_at_last_step = rejected;
+                update_rejected_log(self);
+            }
             log_cycles(self, cycle_counter() - start);
             return;
         }

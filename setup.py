@@ -11,7 +11,7 @@ BENCH_SOURCES = ["CMakeLists.txt", "cmake/*.cmake", "csrc/*.c", "csrc/*.h",
                  "firmware_patch/src/*.c", "firmware_patch/src/*.h",
                  "firmware_patch/host/include/*.h", "firmware_patch/host/target_stubs/*.h",
                  "tools/check_target_object.py", "tools/emu/*.py", "tools/emu/*.c",
-                 "tools/emu/*.h", "tools/emu/*.S", "tools/emu/*.ld", "tools/emu/*.md", "bench/*.bin",
+                 "tools/emu/*.h", "tools/emu/*.S", "tools/emu/*.ld", "tools/emu/*.md",
                  "bench/make_inputs.py", "bench/budget.json"]
 
 

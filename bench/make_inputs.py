@@ -15,7 +15,10 @@ hgdo_measurement_t / hgdo_setpoint_t, which is the same on x86-64 and Cortex-M4)
 * ``lemniscate`` (bench/flight_inputs.bin, the host benchmark bench_step's stream): the
   paper's lemniscate (period 40 s), yaw 0.
 
-The files are committed so that the budgets do not move when a preset is retuned; the
+The files are build outputs (git-ignored): recorded on first use (`ensure`, about 1 s each;
+hgdo-bench, the CI gate, tools/emu and tools/bit_identity.py call it) and deterministic (fixed
+seeds, the C core flies). A change of the core or the preset that moves the flight moves the
+stream, so the gate's budgets are re-baselined with it (`hgdo-bench --write-budget`). The
 benchmarks replay them open-loop, so any parameter set can run on them. Format (little-endian):
 
     offset 0   char[8]  magic "HGDOIN01"
@@ -98,6 +101,18 @@ def write(path: pathlib.Path, measurements, setpoints) -> None:
     path.write_bytes(head + measurements.tobytes() + setpoints.tobytes())
 
 
+def ensure(stream: str, path: pathlib.Path = None) -> pathlib.Path:
+    """The stream's file (default: its file in bench/), recorded first if it is missing."""
+    path = pathlib.Path(path) if path is not None else STREAMS[stream]
+    if not path.exists():
+        meas, sps = record(DEFAULT_TICKS, stream)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        partial = path.with_suffix(".partial")
+        write(partial, meas, sps)
+        partial.replace(path)  # whole or not at all
+    return path
+
+
 def read(path: pathlib.Path = DEFAULT_PATH):
     """(measurements, setpoints) as structured arrays of the core's dtypes."""
     import numpy as np
@@ -119,11 +134,11 @@ def main() -> int:
     ap.add_argument("--out", type=pathlib.Path, default=None,
                     help="default: the stream's file in bench/")
     ap.add_argument("--check", action="store_true",
-                    help="print what the committed stream exercises; write nothing")
+                    help="print what the stream exercises (recorded first if missing)")
     args = ap.parse_args()
     out = args.out or STREAMS[args.stream]
     if args.check:
-        meas, sps = read(out)
+        meas, sps = read(ensure(args.stream, out))
         for key, value in exercised(meas, sps).items():
             print(f"{key}: {value}")
         return 0

@@ -99,7 +99,8 @@ def all_cases():
                             flight.setpoints)
     sys.path.insert(0, str(ROOT / "bench"))
     import make_inputs
-    for stream in sorted((ROOT / "bench").glob("*.bin")):
+    for name in sorted(make_inputs.STREAMS):
+        stream = make_inputs.ensure(name)
         meas, sps = (a.copy() for a in make_inputs.read(stream))
         for preset in ("crazyflie", "paper"):
             cases[f"{stream.stem}-{preset}"] = (Params.preset(preset), meas, sps)

@@ -46,6 +46,7 @@ import platform
 import re
 import shutil
 import subprocess
+import tempfile
 import sys
 import time
 from typing import Dict, List, Optional, Sequence
@@ -176,9 +177,14 @@ def environment(source: pathlib.Path) -> dict:
 
 
 def read_stream(source: pathlib.Path, name: str):
-    """(measurements, setpoints) of a recorded stream (STREAM_FILES)."""
+    """(measurements, setpoints) of a recorded stream (STREAM_FILES), recorded first if
+    missing (a build output); beside the sources, or in a temporary folder if those are
+    read-only (an installed package)."""
     inputs = load_module(source / "bench" / "make_inputs.py", "hgdo_bench_inputs")
-    return inputs.read(source / STREAM_FILES[name])
+    path = source / STREAM_FILES[name]
+    if not path.exists() and not os.access(path.parent, os.W_OK):
+        path = pathlib.Path(tempfile.gettempdir()) / "hgdo-bench-streams" / path.name
+    return inputs.read(inputs.ensure(name, path))
 
 
 def _params(overrides: dict):

@@ -704,7 +704,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import make_inputs  # noqa: E402
     from hgdo import Params
     from hgdo.controller.core import ffi, params_to_c
-    meas, sps = make_inputs.read(make_inputs.MANOEUVRE_PATH)
+    meas, sps = make_inputs.read(make_inputs.ensure("manoeuvre"))
     n = min(args.ticks, len(meas))
     image = Image(build_image(args.build))
     emu = Unicorn(image)

@@ -342,19 +342,11 @@ typedef enum {
  * measurement; every other tick (outer ticks, attitude mode, the first tick, every tick of a
  * fault and the tick after it) reads every field. hgdo_step checks exactly what it reads: a bad
  * field a tick does not read cannot reach the motors or the state, and the next tick that
- * reads it faults (1 ms later at the default rates). A caller converting its inputs (the
- * firmware adapter) may skip what is not read. HGDO_READS_ALL for a NULL c.
+ * reads it faults (at the default rates up to 9 ms later for a position or setpoint field,
+ * 1 ms for the attitude). A caller converting its inputs (the firmware adapter) may skip what
+ * is not read. HGDO_READS_ALL for a NULL c.
  */
 uint32_t hgdo_step_reads(const hgdo_controller_t *c, int32_t mode, uint32_t tick);
-
-/**
- * hgdo_step_reads, and when that is HGDO_READS_MODE the whole hgdo_step of that tick (the same
- * code: out->motor the held motors, status HGDO_OK, event_flags 0), so a caller converting its
- * inputs converts nothing on such ticks. Any other result changes nothing: the caller
- * converts what the tick reads and calls hgdo_step. HGDO_READS_ALL for a NULL c or out.
- */
-uint32_t hgdo_step_reads_or_hold(hgdo_controller_t *c, int32_t mode, uint32_t tick,
-                                 hgdo_output_t *out);
 
 /**
  * The input check of hgdo_step with a reason: HGDO_OK, or HGDO_ERR_INPUT (HGDO_ERR_NULL for a
@@ -497,7 +489,7 @@ int32_t hgdo_layout_version(void);
 
 /*
  * The schedule of hgdo_step_reads and the whole step of a mode-only tick, inline for a caller
- * on the vehicle's every-tick path (the firmware adapter): hgdo_step and hgdo_step_reads* run
+ * on the vehicle's every-tick path (the firmware adapter): hgdo_step and hgdo_step_reads run
  * this same code. c must not be NULL.
  */
 #if defined(__GNUC__)

@@ -580,19 +580,6 @@ uint32_t hgdo_step_reads(const hgdo_controller_t *c, int32_t mode, uint32_t tick
     return (c == 0) ? HGDO_READS_ALL : hgdo_reads_of(c, mode, tick);
 }
 
-uint32_t hgdo_step_reads_or_hold(hgdo_controller_t *c, int32_t mode, uint32_t tick,
-                                 hgdo_output_t *out)
-{
-    if (c == 0 || out == 0) {
-        return HGDO_READS_ALL;
-    }
-    uint32_t reads = hgdo_reads_of(c, mode, tick);
-    if (reads == HGDO_READS_MODE) {
-        hgdo_hold_unread_tick(c, out);
-    }
-    return reads;
-}
-
 /* Range/finiteness check of the attitude measurement (what an inner-only tick reads). */
 HGDO_INLINE int hgdo_attitude_inputs_valid(const hgdo_measurement_t *m)
 {

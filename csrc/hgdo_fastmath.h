@@ -29,6 +29,7 @@
  *     computes 1 - r^2/2 compensated (r^2/2 as an exact product pair, 1 - hz by Fast2Sum), and
  *     both fold in rl to first order (sin: rl cos rh, cos: -rl sin rh).
  *  4. The quadrant swaps sin and cos and flips their signs (conditional moves, no branch).
+ *  k = 0 skips steps 2 and 4, which are exact no-ops there (same bits, fewer instructions).
  */
 #ifndef HGDO_FASTMATH_H
 #define HGDO_FASTMATH_H
@@ -55,23 +56,14 @@
 #define HGDO_COS_C2_F -0x1.6c0c28p-10f
 #define HGDO_COS_C3_F 0x1.99e80cp-16f
 
-/*
- * sin(x) and cos(x) for |x| <= HGDO_SINCOS_MAX_RAD (NaN in, NaN out), without the domain
- * check: only for arguments whose range the caller has enforced (hgdo_trig_of, reached only
- * after hgdo_step's input check limited the angles to HGDO_LIMIT_ANGLE_RAD = 100 rad).
- */
-HGDO_INLINE void hgdo_sincosf_in_domain(float x, float *sin_out, float *cos_out)
+/* Step 3 on r = rh + rl: sin r and cos r. has_rl is a constant at each call: 0 for rl = +0
+   (k = 0), where the terms in rl are left out: fmaf(-hz, +0, +0) is +0 for the finite hz
+   there, and fmaf(-rh, +0, t) is t because t = w_err - hz_lo is never -0 (w_err is -0 only if
+   1 - w is, and 1 - w is +0 when w = 1); r3_lo S1 without the +0 addend differs at most in the
+   sign of a zero, which the sums that follow absorb (tests/c/test_fastmath.c: same bits). */
+HGDO_INLINE void hgdo_sincos_reduced(float rh, float rl, int has_rl, float *sin_r, float *cos_r)
 {
-    /* 1. k and the quadrant */
-    float shifted = fmaf(x, HGDO_TWO_OVER_PI_F, HGDO_ROUND_SHIFT_F);
-    uint32_t quadrant = hgdo_float_bits(shifted);
-    float k = shifted - HGDO_ROUND_SHIFT_F;
-    /* 2. r = rh + rl = x - k pi/2 */
-    float r1 = fmaf(-k, HGDO_PIO2_P1_F, x);
-    float kp2 = k * HGDO_PIO2_P2_F;
-    float rh = r1 - kp2;
-    float rl = fmaf(-k, HGDO_PIO2_P3_F, (r1 - rh) - kp2);
-    /* 3. polynomials; r^2 and r^3 as exact pairs (z + z_lo, r3 + r3_lo), r^2/2 = hz + hz_lo */
+    /* r^2 and r^3 as exact pairs (z + z_lo, r3 + r3_lo), r^2/2 = hz + hz_lo */
     float z = rh * rh;
     float z_lo = fmaf(rh, rh, -z);
     float hz = 0.5f * z;
@@ -80,16 +72,54 @@ HGDO_INLINE void hgdo_sincosf_in_domain(float x, float *sin_out, float *cos_out)
     float r3_lo = fmaf(rh, z_lo, fmaf(rh, z, -r3));
     float ps = fmaf(fmaf(fmaf(HGDO_SIN_S4_F, z, HGDO_SIN_S3_F), z, HGDO_SIN_S2_F), z,
                     HGDO_SIN_S1_F);
-    float sin_r = rh + fmaf(r3, ps, fmaf(r3_lo, HGDO_SIN_S1_F, fmaf(-hz, rl, rl)));
+    float sin_tail = has_rl ? fmaf(r3_lo, HGDO_SIN_S1_F, fmaf(-hz, rl, rl))
+                            : r3_lo * HGDO_SIN_S1_F;
+    *sin_r = rh + fmaf(r3, ps, sin_tail);
     float pc = fmaf(fmaf(HGDO_COS_C3_F, z, HGDO_COS_C2_F), z, HGDO_COS_C1_F);
     float w = 1.0f - hz;
     float w_err = (1.0f - w) - hz;          /* Fast2Sum: 1 - hz = w + w_err exactly */
-    float cos_r = w + fmaf(z * z, pc, fmaf(-rh, rl, w_err - hz_lo));
+    float cos_tail = has_rl ? fmaf(-rh, rl, w_err - hz_lo) : w_err - hz_lo;
+    *cos_r = w + fmaf(z * z, pc, cos_tail);
+}
+
+/* Steps 2 to 4 from step 1's shifted = fmaf(x, 2/pi, 1.5 2^23): any k (the general path). */
+HGDO_INLINE void hgdo_sincosf_reduce(float x, float shifted, float *sin_out, float *cos_out)
+{
+    uint32_t quadrant = hgdo_float_bits(shifted);
+    float k = shifted - HGDO_ROUND_SHIFT_F;
+    /* 2. r = rh + rl = x - k pi/2 */
+    float r1 = fmaf(-k, HGDO_PIO2_P1_F, x);
+    float kp2 = k * HGDO_PIO2_P2_F;
+    float rh = r1 - kp2;
+    float rl = fmaf(-k, HGDO_PIO2_P3_F, (r1 - rh) - kp2);
+    /* 3. polynomials */
+    float sin_r, cos_r;
+    hgdo_sincos_reduced(rh, rl, 1, &sin_r, &cos_r);
     /* 4. quadrant: odd swaps sin and cos; sin flips sign in quadrants 2, 3, cos in 1, 2 */
     float s = (quadrant & 1u) ? cos_r : sin_r;
     float c = (quadrant & 1u) ? sin_r : cos_r;
     *sin_out = (quadrant & 2u) ? -s : s;
     *cos_out = ((quadrant + 1u) & 2u) ? -c : c;
+}
+
+/*
+ * sin(x) and cos(x) for |x| <= HGDO_SINCOS_MAX_RAD (NaN in, NaN out), without the domain
+ * check: only for arguments whose range the caller has enforced (hgdo_trig_of, reached only
+ * after hgdo_step's input check limited the angles to HGDO_LIMIT_ANGLE_RAD = 100 rad).
+ */
+HGDO_INLINE void hgdo_sincosf_in_domain(float x, float *sin_out, float *cos_out)
+{
+    /* 1. k and the quadrant: k in the float's low mantissa bits */
+    float shifted = fmaf(x, HGDO_TWO_OVER_PI_F, HGDO_ROUND_SHIFT_F);
+    if (hgdo_float_bits(shifted) == hgdo_float_bits(HGDO_ROUND_SHIFT_F)) {
+        /* k = 0 (|x| below about pi/4: every attitude angle in normal flight). Steps 2 and 4
+           give exactly rh = x, rl = +0 and no swap or flip there (r1 = -0 P1 + x = x,
+           rh = x - (+0) = x, rl = -0 P3 + ((x - x) - 0) = +0), so this is the general path's
+           result bit for bit (tests/c/test_fastmath.c compares the two on every such x). */
+        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
+        return;
+    }
+    hgdo_sincosf_reduce(x, shifted, sin_out, cos_out);
 }
 
 /* sin(x) and cos(x); NaN for |x| > HGDO_SINCOS_MAX_RAD, NaN or +-Inf. */

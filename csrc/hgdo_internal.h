@@ -31,6 +31,7 @@
 #define HGDO_PI_F 3.14159265358979f
 #define HGDO_TWO_PI_F 6.28318530717959f
 #define HGDO_INV_TWO_PI_F 0.159154943091895f
+#define HGDO_WRAP_FAST_TURNS_F 0x1.fffffep-2f /* 0.5 - 2^-25, the largest float below 0.5 */
 
 HGDO_INLINE float hgdo_clampf(float x, float lo, float hi)
 {
@@ -77,17 +78,6 @@ HGDO_INLINE int hgdo_is_finite(float x)
 }
 
 /*
- * Wrap an angle to [-pi, pi] by subtracting the nearest multiple of 2 pi. The float-to-int
- * conversion is one VCVT on the target (no floorf call); callers keep |x| far below 2^31 rad.
- */
-HGDO_INLINE float hgdo_wrap_pi(float x)
-{
-    float turns = x * HGDO_INV_TWO_PI_F;
-    int32_t n = (int32_t)(turns + ((turns >= 0.0f) ? 0.5f : -0.5f));
-    return x - (float)n * HGDO_TWO_PI_F;
-}
-
-/*
  * |x| <= limit without the FPU: twice the magnitude's IEEE-754 bit pattern (the sign shifted
  * out), compared as an unsigned integer with the same of the limit. For non-negative floats
  * the order of the patterns is the order of the values, and Inf and every NaN lie above any
@@ -117,6 +107,23 @@ HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
     } v;
     v.u = u;
     return v.f;
+}
+
+/*
+ * Wrap an angle to [-pi, pi] by subtracting the nearest multiple of 2 pi. The float-to-int
+ * conversion is one VCVT on the target (no floorf call); callers keep |x| far below 2^31 rad.
+ */
+HGDO_INLINE float hgdo_wrap_pi(float x)
+{
+    float turns = x * HGDO_INV_TWO_PI_F;
+    /* The common case, an angle already inside: n below is 0 for every |turns| < 0.5 - 2^-25
+       (at 0.5 - 2^-25, turns + 0.5 rounds to 1), and x - 0 * 2 pi is x, so x is returned as
+       the general path returns it; compared on the bit patterns (NaN takes the general path). */
+    if (hgdo_magnitude_bits(turns) < hgdo_magnitude_bits(HGDO_WRAP_FAST_TURNS_F)) {
+        return x;
+    }
+    int32_t n = (int32_t)(turns + ((turns >= 0.0f) ? 0.5f : -0.5f));
+    return x - (float)n * HGDO_TWO_PI_F;
 }
 
 #include "hgdo_fastmath.h" /* hgdo_sincosf: sin and cos of one angle, inline */

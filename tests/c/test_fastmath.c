@@ -295,6 +295,117 @@ static void fma_instruction_and_libm_agree(void)
 #endif
 }
 
+/* Identity checks over [first, last] of the non-negative float32 patterns, both signs: the
+   k = 0 fast path of hgdo_sincosf_in_domain (hgdo_sincos_reduced(x, +0, 0)) against the
+   general path (hgdo_sincosf_reduce) wherever the fast path is taken, and hgdo_wrap_pi's early
+   return against its general formula. Vectorized with the FMA instruction where the sweep is
+   (same bits as libm's fmaf: fma_instruction_and_libm_agree). */
+typedef struct {
+    uint64_t taken, differ;
+} identity_count_t;
+
+#define IDENTITY_KERNELS(suffix, attrs)                                                        \
+    attrs static void fast_path_block_##suffix(uint32_t first, identity_count_t *n)            \
+    {                                                                                          \
+        const uint32_t shift_bits = hgdo_float_bits(HGDO_ROUND_SHIFT_F);                       \
+        for (uint32_t i = 0; i < 2u * BLOCK; i++) {                                            \
+            float x = from_bits((first + (i >> 1)) | ((i & 1u) << 31));                        \
+            float shifted = fmaf(x, HGDO_TWO_OVER_PI_F, HGDO_ROUND_SHIFT_F);                   \
+            float s1, c1, s2, c2;                                                              \
+            hgdo_sincos_reduced(x, 0.0f, 0, &s1, &c1);                                         \
+            hgdo_sincosf_reduce(x, shifted, &s2, &c2);                                         \
+            uint32_t taken = hgdo_float_bits(shifted) == shift_bits;                           \
+            n->taken += taken;                                                                 \
+            n->differ += taken & ((hgdo_float_bits(s1) != hgdo_float_bits(s2)) |               \
+                                  (hgdo_float_bits(c1) != hgdo_float_bits(c2)));               \
+        }                                                                                      \
+    }                                                                                          \
+    attrs static void wrap_block_##suffix(uint32_t first, identity_count_t *n)                 \
+    {                                                                                          \
+        for (uint32_t i = 0; i < 2u * BLOCK; i++) {                                            \
+            float x = from_bits((first + (i >> 1)) | ((i & 1u) << 31));                        \
+            float turns = x * HGDO_INV_TWO_PI_F;                                               \
+            int32_t k = (int32_t)(turns + ((turns >= 0.0f) ? 0.5f : -0.5f));                   \
+            float formula = x - (float)k * HGDO_TWO_PI_F;                                      \
+            n->taken++;                                                                        \
+            n->differ += hgdo_float_bits(hgdo_wrap_pi(x)) != hgdo_float_bits(formula);        \
+        }                                                                                      \
+    }
+
+IDENTITY_KERNELS(plain, )
+#if HAVE_FMA_VARIANT
+IDENTITY_KERNELS(fma, __attribute__((target("avx2,fma"), optimize("O3"))))
+#endif
+
+typedef void (*identity_block_fn)(uint32_t first, identity_count_t *n);
+
+typedef struct {
+    identity_block_fn kernel;
+    uint32_t last_bits, chunk, stride_chunks;
+    identity_count_t n;
+} identity_job_t;
+
+static void *identity_thread(void *arg)
+{
+    identity_job_t *job = (identity_job_t *)arg;
+    for (uint64_t u = (uint64_t)job->chunk * BLOCK; u <= job->last_bits;
+         u += (uint64_t)job->stride_chunks * BLOCK) {
+        job->kernel((uint32_t)u, &job->n);
+    }
+    return NULL;
+}
+
+/* Blocks of BLOCK patterns from 0 to last_bits (rounded up to a block), on two threads. */
+static identity_count_t identity_sweep(identity_block_fn plain, identity_block_fn fma,
+                                       uint32_t last_bits)
+{
+    enum { N_THREADS = 2 };
+    identity_block_fn kernel = plain;
+#if HAVE_FMA_VARIANT
+    if (use_fma_instruction()) {
+        kernel = fma;
+    }
+#else
+    (void)fma;
+#endif
+    identity_job_t jobs[N_THREADS];
+    pthread_t threads[N_THREADS];
+    identity_count_t n = {0, 0};
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        jobs[t] = (identity_job_t){kernel, last_bits, t, N_THREADS, {0, 0}};
+        CHECK(pthread_create(&threads[t], NULL, identity_thread, &jobs[t]) == 0);
+    }
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        CHECK(pthread_join(threads[t], NULL) == 0);
+        n.taken += jobs[t].n.taken;
+        n.differ += jobs[t].n.differ;
+    }
+    return n;
+}
+
+static void fast_path_equals_the_general_path(void)
+{
+    /* k = 0 needs |x| < pi/4: every pattern up to 1.0 covers it */
+    identity_count_t n = identity_sweep(fast_path_block_plain,
+                                        HAVE_FMA_VARIANT ? fast_path_block_fma : NULL,
+                                        hgdo_float_bits(1.0f));
+    printf("k = 0 fast path: %llu arguments, %llu differ from the general path\n",
+           (unsigned long long)n.taken, (unsigned long long)n.differ);
+    CHECK(n.taken > 2000000000ull); /* every float below pi/4 in magnitude, both signs */
+    CHECK(n.differ == 0u);
+}
+
+static void wrap_fast_path_equals_the_formula(void)
+{
+    /* |x| <= 8 rad: the early return (below 3.1416 rad), its edge and the general path */
+    identity_count_t n = identity_sweep(wrap_block_plain,
+                                        HAVE_FMA_VARIANT ? wrap_block_fma : NULL,
+                                        hgdo_float_bits(8.0f));
+    printf("hgdo_wrap_pi: %llu of %llu arguments differ from the formula\n",
+           (unsigned long long)n.differ, (unsigned long long)n.taken);
+    CHECK(n.differ == 0u);
+}
+
 /* No arguments: the whole domain. "test_fastmath FIRST LAST" (float32 bit patterns, hex)
    sweeps that range only, for development; the stated figures hold for the whole domain. */
 int main(int argc, char **argv)
@@ -307,6 +418,10 @@ int main(int argc, char **argv)
     RUN_TEST(outside_the_domain_is_nan);
     RUN_TEST(public_entry_points_enforce_the_domain);
     RUN_TEST(fma_instruction_and_libm_agree);
+    if (argc != 3) { /* whole-domain identities: the plain build only */
+        RUN_TEST(fast_path_equals_the_general_path);
+        RUN_TEST(wrap_fast_path_equals_the_formula);
+    }
     RUN_TEST(exhaustive_sweep_of_the_domain);
     return check_summary();
 }

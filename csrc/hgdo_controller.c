@@ -821,7 +821,7 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     hgdo_trig_of(m->eta_rad, &trig);
     /* every result is written straight into out (no staging copies) */
     float *eta_dot = out->eta_dot_radps;
-    hgdo_euler_rates_trig(&trig, m->gyro_radps, eta_dot);
+    hgdo_euler_rates_inline(&trig, m->gyro_radps, eta_dot);
 
     /* w2 over the interval that ends now: f2 at its start (x_prev), the torque applied then */
     const float *x4_prev = c->obs2.x_prev;

@@ -8,23 +8,10 @@
  */
 #include "hgdo_modules.h"
 
-/* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
-#define HGDO_MIN_COS_THETA 1.0e-3f
-
+/* x4 = H(eta) omega from the shared sin/cos (the body is hgdo_euler_rates_inline). */
 void hgdo_euler_rates_trig(const hgdo_trig_t *t, const float gyro_radps[3], float eta_dot[3])
 {
-    float sphi = t->sphi, cphi = t->cphi, sth = t->sth, cth = t->cth;
-    if (cth >= 0.0f && cth < HGDO_MIN_COS_THETA) {
-        cth = HGDO_MIN_COS_THETA;
-    } else if (cth < 0.0f && cth > -HGDO_MIN_COS_THETA) {
-        cth = -HGDO_MIN_COS_THETA;
-    }
-    float inv_cth = 1.0f / cth;
-    float q = gyro_radps[1], r = gyro_radps[2];
-    float yaw_part = (sphi * q + cphi * r) * inv_cth; /* psi' = (s(phi) q + c(phi) r)/c(theta) */
-    eta_dot[0] = gyro_radps[0] + yaw_part * sth;      /* phi' = p + s(phi)t(theta) q + ... */
-    eta_dot[1] = cphi * q - sphi * r;
-    eta_dot[2] = yaw_part;
+    hgdo_euler_rates_inline(t, gyro_radps, eta_dot);
 }
 
 void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3])

@@ -195,6 +195,13 @@ MUTANTS: List[Mutant] = [
     m("wrap_pi_rounds_down_negative", "hgdo_wrap_pi rounds negative turns the wrong way",
       INTERNAL, "(turns >= 0.0f) ? 0.5f : -0.5f", "0.5f",
       "ref_filter_yaw_takes_the_short_way"),
+    m("wrap_pi_early_return_at_half_a_turn", "hgdo_wrap_pi's early return also taken at "
+      "|turns| = 0.5 - 2^-25, where the general formula wraps",
+      INTERNAL, "#define HGDO_WRAP_FAST_TURNS_F 0x1.fffffep-2f", "#define HGDO_WRAP_FAST_TURNS_F 0.5f",
+      "wrap_fast_path_equals_the_formula"),
+    m("sincos_fast_path_drops_a_term", "the k = 0 path of hgdo_sincosf leaves out hz_lo of cos",
+      "csrc/hgdo_fastmath.h", ": w_err - hz_lo;", ": w_err;",
+      "fast_path_equals_the_general_path"),
     m("flag_bits_collide", "HGDO_FLAG_TILT_LIMIT shares its bit with UZ_FLOOR",
       HEADER, "HGDO_FLAG_TILT_LIMIT = 8,", "HGDO_FLAG_TILT_LIMIT = 4,",
       "uz_floor_raises_uz_to_exactly_uz_min"),
@@ -295,6 +302,12 @@ def run(cmd, cwd, env=None, timeout=600) -> subprocess.CompletedProcess:
                           timeout=timeout)
 
 
+# Arguments of a C test binary per mutant run: test_fastmath sweeps [0.5, 128] rad only (its
+# reduced paths, the k = 0 edge near pi/4 and hgdo_wrap_pi's edge near pi, in a few s;
+# ctest sweeps the whole domain).
+C_TEST_ARGS = {"test_fastmath": ["3f000000", "43000000"]}
+
+
 def c_tests(tree: pathlib.Path) -> List[str]:
     return sorted(p.stem for p in (tree / "tests" / "c").glob("test_*.c"))
 
@@ -341,7 +354,7 @@ def run_tests(tree: pathlib.Path, build_dir: pathlib.Path, extra: Sequence[str])
     """Names of the failing tests: C test functions (binary:function) and pytest node ids."""
     failed: List[str] = []
     for name in c_tests(tree):
-        r = run([str(build_dir / name)], tree, timeout=120)
+        r = run([str(build_dir / name), *C_TEST_ARGS.get(name, [])], tree, timeout=120)
         names = re.findall(r"^FAIL (\w+)", r.stdout, re.M)
         if r.returncode != 0 and not names:
             names = [f"(exit {r.returncode})"]

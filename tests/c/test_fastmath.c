@@ -341,24 +341,28 @@ typedef void (*identity_block_fn)(uint32_t first, identity_count_t *n);
 
 typedef struct {
     identity_block_fn kernel;
-    uint32_t last_bits, chunk, stride_chunks;
+    uint32_t first_bits, last_bits, chunk, stride_chunks;
     identity_count_t n;
 } identity_job_t;
 
 static void *identity_thread(void *arg)
 {
     identity_job_t *job = (identity_job_t *)arg;
-    for (uint64_t u = (uint64_t)job->chunk * BLOCK; u <= job->last_bits;
+    for (uint64_t u = job->first_bits + (uint64_t)job->chunk * BLOCK; u <= job->last_bits;
          u += (uint64_t)job->stride_chunks * BLOCK) {
         job->kernel((uint32_t)u, &job->n);
     }
     return NULL;
 }
 
-/* Blocks of BLOCK patterns from 0 to last_bits (rounded up to a block), on two threads. */
+/* Blocks of BLOCK patterns from the sweep's first pattern to last_bits, or to the sweep's
+   last if that is lower (rounded up to a block), on two threads. */
 static identity_count_t identity_sweep(identity_block_fn plain, identity_block_fn fma,
                                        uint32_t last_bits)
 {
+    if (sweep_last_bits < last_bits) {
+        last_bits = sweep_last_bits;
+    }
     enum { N_THREADS = 2 };
     identity_block_fn kernel = plain;
 #if HAVE_FMA_VARIANT
@@ -372,7 +376,7 @@ static identity_count_t identity_sweep(identity_block_fn plain, identity_block_f
     pthread_t threads[N_THREADS];
     identity_count_t n = {0, 0};
     for (uint32_t t = 0; t < N_THREADS; t++) {
-        jobs[t] = (identity_job_t){kernel, last_bits, t, N_THREADS, {0, 0}};
+        jobs[t] = (identity_job_t){kernel, sweep_first_bits, last_bits, t, N_THREADS, {0, 0}};
         CHECK(pthread_create(&threads[t], NULL, identity_thread, &jobs[t]) == 0);
     }
     for (uint32_t t = 0; t < N_THREADS; t++) {
@@ -391,7 +395,9 @@ static void fast_path_equals_the_general_path(void)
                                         hgdo_float_bits(1.0f));
     printf("k = 0 fast path: %llu arguments, %llu differ from the general path\n",
            (unsigned long long)n.taken, (unsigned long long)n.differ);
-    CHECK(n.taken > 2000000000ull); /* every float below pi/4 in magnitude, both signs */
+    if (sweep_first_bits == 0u && sweep_last_bits >= hgdo_float_bits(1.0f)) {
+        CHECK(n.taken > 2000000000ull); /* every float below pi/4 in magnitude, both signs */
+    }
     CHECK(n.differ == 0u);
 }
 
@@ -418,10 +424,8 @@ int main(int argc, char **argv)
     RUN_TEST(outside_the_domain_is_nan);
     RUN_TEST(public_entry_points_enforce_the_domain);
     RUN_TEST(fma_instruction_and_libm_agree);
-    if (argc != 3) { /* whole-domain identities: the plain build only */
-        RUN_TEST(fast_path_equals_the_general_path);
-        RUN_TEST(wrap_fast_path_equals_the_formula);
-    }
+    RUN_TEST(fast_path_equals_the_general_path);
+    RUN_TEST(wrap_fast_path_equals_the_formula);
     RUN_TEST(exhaustive_sweep_of_the_domain);
     return check_summary();
 }

@@ -184,9 +184,21 @@ typedef struct {
                                        or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
     uint32_t apply_rejected;        /* published sets the core refused (the check passed) */
-    uint32_t cycle_window_sum;
-    uint32_t cycle_window_calls;
 } adapter_t;
+
+/* The stabilizer task's every-tick scratch: the step's arguments, kept for its out-of-line
+   parts (adapter_step), and the cycle window. First in the instance, with the logs after it,
+   so that the every-tick path reaches all of it at offsets LDRD/STRD/VSTR encode (< 1 KiB). */
+typedef struct {
+    control_t *control;             /* the arguments of the step in progress */
+    const sensorData_t *sensors;
+    const state_t *state;
+    const setpoint_t *setpoint;
+    uint32_t tick;
+    uint32_t start;                 /* the cycle counter at its start */
+    uint64_t cycle_window_sum;      /* exact: 1000 calls of < 2^32 cycles each fit */
+    uint32_t cycle_window_left;     /* calls until the window completes */
+} adapter_step_scratch_t;
 
 /* The crazyflie preset's values: the firmware reports a parameter's default from the .data
    image, so these are what cflib reads as defaults (test_adapter_safety checks them against
@@ -205,12 +217,13 @@ typedef struct {
    and log tables are a thin wrapper over one static instance (firmware_adapter, at the end);
    the host build makes as many independent instances as it likes. */
 struct hgdo_adapter {
+    adapter_step_scratch_t step;    /* stabilizer task, every tick */
+    adapter_logs_t logs;
     adapter_tunables_t tunables;    /* the param variables (param task input) */
     adapter_airframe_t airframe;    /* read-only on the vehicle: the firmware's macros */
     param_side_t param_side;        /* param task */
     published_params_t published;   /* param task -> stabilizer task */
     adapter_t stab;                 /* stabilizer task */
-    adapter_logs_t logs;
 };
 
 static const adapter_tunables_t tunable_defaults = ADAPTER_TUNABLE_DEFAULTS;
@@ -711,16 +724,20 @@ static inline __attribute__((always_inline)) void log_cycles(hgdo_adapter_t *sel
     if (cycles > self->logs.cycles_max) {
         self->logs.cycles_max = cycles;
     }
-    /* mean over each complete window of 1000 calls, from an exact integer sum (saturating:
-       1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below 2^32) */
-    uint32_t room = 0xFFFFFFFFu - self->stab.cycle_window_sum;
-    self->stab.cycle_window_sum += (cycles < room) ? cycles : room;
-    self->stab.cycle_window_calls++;
-    if (self->stab.cycle_window_calls == CYCLE_WINDOW_CALLS) {
-        self->logs.cycles_mean = (float)self->stab.cycle_window_sum / (float)CYCLE_WINDOW_CALLS;
-        self->stab.cycle_window_sum = 0u;
-        self->stab.cycle_window_calls = 0u;
+    /* mean over each complete window of 1000 calls, from an exact integer sum saturated at
+       2^32 - 1 (1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below): the window sums
+       in 64 bits, which cannot overflow (1000 terms < 2^32 each), and a sum of non-negative
+       terms saturated at each addition is the exact sum saturated once, at the end */
+    adapter_step_scratch_t *k = &self->step;
+    uint64_t sum = k->cycle_window_sum + cycles;
+    if (--k->cycle_window_left != 0u) {
+        k->cycle_window_sum = sum;
+        return;
     }
+    uint32_t saturated = (sum > 0xFFFFFFFFu) ? 0xFFFFFFFFu : (uint32_t)sum;
+    self->logs.cycles_mean = (float)saturated / (float)CYCLE_WINDOW_CALLS;
+    k->cycle_window_sum = 0u;
+    k->cycle_window_left = CYCLE_WINDOW_CALLS;
 }
 
 /* First init after boot. The tunables hold the crazyflie preset (their static initialiser)
@@ -799,8 +816,8 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     self->stab.rejected_at_last_step = self->param_side.rejected;
     self->stab.apply_rejected = 0u;
     update_rejected_log(self);
-    self->stab.cycle_window_sum = 0u;
-    self->stab.cycle_window_calls = 0u;
+    self->step.cycle_window_sum = 0u;
+    self->step.cycle_window_left = CYCLE_WINDOW_CALLS;
     cycle_counter_enable();
 }
 
@@ -909,23 +926,47 @@ static __attribute__((noinline)) bool step_attitude(hgdo_adapter_t *self,
 }
 
 /* Output and logs of a step that read its inputs. */
-static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self, control_t *control,
-                                                  uint32_t start)
+static inline __attribute__((always_inline)) void finish_step(hgdo_adapter_t *self)
 {
+    control_t *control = self->step.control;
     write_control(self, control);
     update_logs(self, control);
-    log_cycles(self, cycle_counter() - start);
+    log_cycles(self, cycle_counter() - self->step.start);
 }
 
 /* hgdo_step_reads is not yet known (the tick is not steady position-mode flight). */
 #define READS_UNKNOWN 0xFFu
 
-static inline __attribute__((always_inline)) void
-adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
-             const sensorData_t *sensors, const state_t *state,
-             const stabilizerStep_t stabilizerStep)
+/*
+ * The step's out-of-line parts, on the arguments in self->step. adapter_step (the every-tick
+ * path) does a steady skipped tick itself and hands every other tick to one of these:
+ *  - step_general: any tick, from the start (a new parameter set, a write the param task
+ *    rejected on a skipped tick, a tick that is not steady position-mode flight);
+ *  - step_inner, step_outer: a steady tick that adapter_step found reads the attitude (an
+ *    inner-only tick) or everything (an outer tick), with no new parameter set: what
+ *    step_general does on such a tick, without deciding it again.
+ */
+static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
 {
-    uint32_t start = cycle_counter();
+    const adapter_step_scratch_t *k = &self->step;
+    if (!step_attitude(self, k->sensors, k->state, k->tick)) {
+        step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
+    }
+    finish_step(self);
+}
+
+static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
+{
+    const adapter_step_scratch_t *k = &self->step;
+    step_converted(self, k->setpoint, k->sensors, k->state, k->tick, true);
+    finish_step(self);
+}
+
+static __attribute__((noinline)) void step_general(hgdo_adapter_t *self)
+{
+    const adapter_step_scratch_t *k = &self->step;
+    const setpoint_t *setpoint = k->setpoint;
+    uint32_t tick = k->tick;
     apply_published_params(self);
     adapter_t *st = &self->stab;
     /* A steady position-mode tick (the last one accepted, the same setpoint modes) reads less
@@ -933,7 +974,7 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
        stands), the state on inner ticks only; a tick that reads neither is done here. */
     uint32_t reads = READS_UNKNOWN;
     if (st->steady_position && same_modes(&setpoint->mode, &st->accepted_modes)) {
-        reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
+        reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, tick);
         if (reads == HGDO_READS_MODE) {
             /* the core's step of the tick (hgdo_step runs the same); its output equals the
                last one, which control_t still holds: the stabilizer's control_t persists
@@ -947,14 +988,63 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
                 self->stab.rejected_at_last_step = rejected;
                 update_rejected_log(self);
             }
-            log_cycles(self, cycle_counter() - start);
+            log_cycles(self, cycle_counter() - k->start);
             return;
         }
     }
-    if (reads != HGDO_READS_ATTITUDE || !step_attitude(self, sensors, state, stabilizerStep)) {
-        step_converted(self, setpoint, sensors, state, stabilizerStep, reads == HGDO_READS_ALL);
+    if (reads != HGDO_READS_ATTITUDE || !step_attitude(self, k->sensors, k->state, tick)) {
+        step_converted(self, setpoint, k->sensors, k->state, tick, reads == HGDO_READS_ALL);
     }
-    finish_step(self, control, start);
+    finish_step(self);
+}
+
+/*
+ * Every tick. A steady skipped tick (4 in 10 at the default rates) is done here: it is the
+ * tick step_general would run with nothing new, i.e. no published set (seq == applied_seq:
+ * apply_published_params does nothing), a steady tick whose hgdo_reads_of is
+ * HGDO_READS_MODE, and no rejected write to log. Its hold is hgdo_hold_unread_tick on an
+ * output that holds all of it but the flags already: a steady tick follows a tick the core
+ * accepted in position mode (steady_position is set only then, and cleared by init, by a
+ * parameter apply and by every rejected tick), so st->out.status is HGDO_OK and st->out.motor
+ * equals ctrl.last_motor bit for bit (hgdo_step ends every accepted position-mode tick with
+ * the two equal: an inner tick commits last_motor from out->motor's bits, any other copies
+ * last_motor into out->motor, as the hold itself does; nothing else writes either between
+ * steps). The arguments go to self->step first: the out-of-line parts take them from there,
+ * so this path holds no argument in a register and saves none.
+ */
+static inline __attribute__((always_inline)) void
+adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
+             const sensorData_t *sensors, const state_t *state,
+             const stabilizerStep_t stabilizerStep)
+{
+    uint32_t start = cycle_counter();
+    adapter_step_scratch_t *k = &self->step;
+    k->control = control;
+    k->sensors = sensors;
+    k->state = state;
+    k->setpoint = setpoint;
+    k->tick = stabilizerStep;
+    k->start = start;
+    adapter_t *st = &self->stab;
+    if (self->published.seq == st->applied_seq && st->steady_position &&
+        same_modes(&setpoint->mode, &st->accepted_modes)) {
+        uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
+        if (reads == HGDO_READS_MODE && self->param_side.rejected == st->rejected_at_last_step) {
+            st->out.event_flags = 0u; /* the hold: see above */
+            self->logs.flags = 0u;
+            log_cycles(self, cycle_counter() - start);
+            return;
+        }
+        if (reads == HGDO_READS_ATTITUDE) {
+            step_inner(self);
+            return;
+        }
+        if (reads == HGDO_READS_ALL) {
+            step_outer(self);
+            return;
+        }
+    }
+    step_general(self);
 }
 
 #if !defined(__ARM_ARCH_7EM__)

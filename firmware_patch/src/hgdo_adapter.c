@@ -165,9 +165,10 @@ typedef struct {
     uint32_t rejected;
 } param_side_t;
 
+/* The fields the adapter itself reads or writes every tick first, the core's controller (which
+   it reaches through a pointer) last: a float field within 1 KiB of the instance is one load
+   or store from its address (VLDR/VSTR and the compiler's float moves encode no more). */
 typedef struct {
-    hgdo_controller_t ctrl;
-    hgdo_params_t params;           /* applied */
     hgdo_measurement_t meas;        /* last accepted input (bad ticks never land here) */
     hgdo_setpoint_t sp;
     hgdo_output_t out;
@@ -184,11 +185,14 @@ typedef struct {
                                        or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
     uint32_t apply_rejected;        /* published sets the core refused (the check passed) */
+    hgdo_params_t params;           /* applied */
+    hgdo_controller_t ctrl;
 } adapter_t;
 
 /* The stabilizer task's every-tick scratch: the step's arguments, kept for its out-of-line
-   parts (adapter_step), and the cycle window. First in the instance, with the logs after it,
-   so that the every-tick path reaches all of it at offsets LDRD/STRD/VSTR encode (< 1 KiB). */
+   parts (adapter_step), and the cycle window. First in the instance, the logs and the
+   stabilizer task's state after it, so that the every-tick path reaches all of it at offsets
+   LDRD/STRD/VLDR/VSTR encode (< 1 KiB). */
 typedef struct {
     control_t *control;             /* the arguments of the step in progress */
     const sensorData_t *sensors;
@@ -219,11 +223,11 @@ typedef struct {
 struct hgdo_adapter {
     adapter_step_scratch_t step;    /* stabilizer task, every tick */
     adapter_logs_t logs;
+    adapter_t stab;                 /* stabilizer task */
     adapter_tunables_t tunables;    /* the param variables (param task input) */
     adapter_airframe_t airframe;    /* read-only on the vehicle: the firmware's macros */
     param_side_t param_side;        /* param task */
     published_params_t published;   /* param task -> stabilizer task */
-    adapter_t stab;                 /* stabilizer task */
 };
 
 static const adapter_tunables_t tunable_defaults = ADAPTER_TUNABLE_DEFAULTS;

@@ -355,6 +355,15 @@ static void on_preset_write(hgdo_adapter_t *self)
     accept_or_restore(self, &next, preset);
 }
 
+/* nRejPar from its three terms: it is written whenever one of them changes (init, a
+   rejected apply, a step that sees a new param-task rejection), so it always equals
+   rejected_at_last_step - rejected_at_init + apply_rejected. */
+static void update_rejected_log(hgdo_adapter_t *self)
+{
+    self->logs.rejected_params = self->stab.rejected_at_last_step - self->stab.rejected_at_init +
+                                 self->stab.apply_rejected;
+}
+
 /* Apply the set published under seq if it was read whole (out of line: it runs only on the
    first step after a parameter write). */
 static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *self,
@@ -376,6 +385,7 @@ static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *
         self->stab.out_mode = out_mode;
     } else {
         self->stab.apply_rejected++;
+        update_rejected_log(self);
     }
 }
 
@@ -402,21 +412,6 @@ static bool finite_abs_below(float v, float limit)
     return v >= -limit && v <= limit; /* false for NaN */
 }
 
-/* The norm check alone covers every component: a NaN or Inf component, or one whose square
-   overflows, makes n NaN or Inf (the squares are >= 0, so no Inf - Inf), and |n - 1| <= 0.02
-   bounds each |component| by sqrt(1.02). Inline: the state's quaternion is checked every
-   step, and the call cost 7 instructions. */
-static inline __attribute__((always_inline)) bool quaternion_valid(const quaternion_t *q)
-{
-    float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w;
-    return finite_abs_below(n - 1.0f, QUATERNION_NORM_SQ_TOLERANCE);
-}
-
-/* Estimator angles in degrees, accepted within their ranges (atan2: +-180, asin: +-90) plus a
-   0.01 deg rounding margin; anything else (NaN, Inf, a corrupt value) is bad input. */
-#define ATTITUDE_ROLL_YAW_LIMIT_DEG 180.01f
-#define ATTITUDE_PITCH_LIMIT_DEG 90.01f
-
 /* |x| <= limit on the IEEE-754 patterns, sign shifted out: for non-negative floats the
    order of the patterns is the order of the values, and NaN and Inf lie above every finite
    limit, so this is exactly finite_abs_below(x, limit), in integer compares (no VCMP/VMRS). */
@@ -426,6 +421,22 @@ static inline uint32_t magnitude_bits(float x)
     memcpy(&bits, &x, sizeof bits);
     return bits << 1;
 }
+
+/* The norm check alone covers every component: a NaN or Inf component, or one whose square
+   overflows, makes n NaN or Inf (the squares are >= 0, so no Inf - Inf), and |n - 1| <= 0.02
+   bounds each |component| by sqrt(1.02). Inline: the state's quaternion is checked every
+   step, and the call cost 7 instructions. The bound on the bit patterns (magnitude_bits):
+   exactly finite_abs_below(n - 1, 0.02), one integer compare for two VCMP/VMRS pairs. */
+static inline __attribute__((always_inline)) bool quaternion_valid(const quaternion_t *q)
+{
+    float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w;
+    return magnitude_bits(n - 1.0f) <= magnitude_bits(QUATERNION_NORM_SQ_TOLERANCE);
+}
+
+/* Estimator angles in degrees, accepted within their ranges (atan2: +-180, asin: +-90) plus a
+   0.01 deg rounding margin; anything else (NaN, Inf, a corrupt value) is bad input. */
+#define ATTITUDE_ROLL_YAW_LIMIT_DEG 180.01f
+#define ATTITUDE_PITCH_LIMIT_DEG 90.01f
 
 /* Inline: every step that reads the state checks it, and the call cost 5 instructions. */
 static inline __attribute__((always_inline)) bool attitude_valid(const attitude_t *a)
@@ -663,7 +674,7 @@ static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint
     return kind;
 }
 
-static bool wrench_finite(const hgdo_output_t *o)
+static inline __attribute__((always_inline)) bool wrench_finite(const hgdo_output_t *o)
 {
     /* the applied wrench of a mixer on clamped motor forces: far inside these bounds; compared
        on the bit patterns (magnitude_bits: exact, false for NaN), no VCMP/VMRS pairs */
@@ -688,27 +699,39 @@ static inline __attribute__((always_inline)) void write_control(const hgdo_adapt
         control->torqueZ = cut ? 0.0f : o->torque_nm[2];
     } else {
         control->controlMode = controlModeForce;
-        for (int i = 0; i < 4; i++) {
-            control->normalizedForces[i] = o->motor[i];
-        }
+        /* loaded all, then stored all: one LDM and one STM */
+        float m0 = o->motor[0], m1 = o->motor[1], m2 = o->motor[2], m3 = o->motor[3];
+        control->normalizedForces[0] = m0;
+        control->normalizedForces[1] = m1;
+        control->normalizedForces[2] = m2;
+        control->normalizedForces[3] = m3;
     }
 }
 
-static void update_rejected_log(hgdo_adapter_t *self)
+/* The applied wrench (thrust_n, then the three torque_nm) to the logs' thrust and torque, in
+   one copy (LDM/STM). */
+_Static_assert(offsetof(adapter_logs_t, torque) == offsetof(adapter_logs_t, thrust) + sizeof(float),
+               "logs: thrust, then torque");
+_Static_assert(offsetof(hgdo_output_t, torque_nm) ==
+                   offsetof(hgdo_output_t, thrust_n) + sizeof(float),
+               "hgdo_output_t: thrust_n, then torque_nm");
+
+static inline __attribute__((always_inline)) void log_applied_wrench(adapter_logs_t *logs,
+                                                                     const hgdo_output_t *o)
 {
-    self->logs.rejected_params =
-        self->param_side.rejected - self->stab.rejected_at_init + self->stab.apply_rejected;
+    memcpy((char *)logs + offsetof(adapter_logs_t, thrust),
+           (const char *)o + offsetof(hgdo_output_t, thrust_n), 4u * sizeof(float));
 }
 
-static void update_logs(hgdo_adapter_t *self, const control_t *control)
+static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self,
+                                                              const control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
     if (control->controlMode == controlModeForceTorque) {
         self->logs.thrust = control->thrustSi; /* what was sent */
         copy3(self->logs.torque, control->torque);
     } else {
-        self->logs.thrust = o->thrust_n;
-        copy3(self->logs.torque, o->torque_nm);
+        log_applied_wrench(&self->logs, o);
     }
     self->logs.status = (int8_t)o->status;
     self->logs.flags = (uint16_t)o->event_flags;
@@ -716,8 +739,11 @@ static void update_logs(hgdo_adapter_t *self, const control_t *control)
     if (o->status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
-    self->stab.rejected_at_last_step = self->param_side.rejected;
-    update_rejected_log(self);
+    uint32_t rejected = self->param_side.rejected;
+    if (rejected != self->stab.rejected_at_last_step) {
+        self->stab.rejected_at_last_step = rejected;
+        update_rejected_log(self);
+    }
 }
 
 /* The cycle logs, on every step. */
@@ -929,8 +955,8 @@ static __attribute__((noinline)) bool step_attitude(hgdo_adapter_t *self,
     return true;
 }
 
-/* Output and logs of a step that read its inputs. */
-static inline __attribute__((always_inline)) void finish_step(hgdo_adapter_t *self)
+/* Output and logs of a step that read its inputs (out of line: its callers tail-call it). */
+static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 {
     control_t *control = self->step.control;
     write_control(self, control);

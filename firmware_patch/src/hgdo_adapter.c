@@ -136,6 +136,7 @@ typedef struct {
 
 /* ---- logged values (log group "hgdo") ----------------------------------------------------- */
 #define CYCLE_WINDOW_CALLS 1000u /* cycMean: 1 s of 1 kHz steps */
+#define CYCLE_WINDOW_CALL (1ull << 42) /* one call in the window word (log_cycles) */
 
 /* d1*, d2*, s1*, s2* are logged straight from the core's output (stab.out), not copied. */
 typedef struct {
@@ -200,8 +201,7 @@ typedef struct {
     const setpoint_t *setpoint;
     uint32_t tick;
     uint32_t start;                 /* the cycle counter at its start */
-    uint64_t cycle_window_sum;      /* exact: 1000 calls of < 2^32 cycles each fit */
-    uint32_t cycle_window_left;     /* calls until the window completes */
+    uint64_t cycle_window;          /* the window: calls (bits 42..) and exact sum (log_cycles) */
 } adapter_step_scratch_t;
 
 /* The crazyflie preset's values: the firmware reports a parameter's default from the .data
@@ -755,19 +755,21 @@ static inline __attribute__((always_inline)) void log_cycles(hgdo_adapter_t *sel
         self->logs.cycles_max = cycles;
     }
     /* mean over each complete window of 1000 calls, from an exact integer sum saturated at
-       2^32 - 1 (1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below): the window sums
-       in 64 bits, which cannot overflow (1000 terms < 2^32 each), and a sum of non-negative
-       terms saturated at each addition is the exact sum saturated once, at the end */
+       2^32 - 1 (1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below). One 64-bit word
+       holds the window: the exact sum in bits 0..41 (1000 terms below 2^32 each stay below
+       2^42) and the calls from bit 42 on, so one 64-bit addition counts the call and adds
+       its cycles; a sum of non-negative terms saturated at each addition (as the stored
+       uint32 sum was) is the exact sum saturated once, at the end. */
     adapter_step_scratch_t *k = &self->step;
-    uint64_t sum = k->cycle_window_sum + cycles;
-    if (--k->cycle_window_left != 0u) {
-        k->cycle_window_sum = sum;
+    uint64_t window = k->cycle_window + CYCLE_WINDOW_CALL + cycles;
+    if ((uint32_t)(window >> 32) < (uint32_t)((CYCLE_WINDOW_CALLS * CYCLE_WINDOW_CALL) >> 32)) {
+        k->cycle_window = window; /* below 1000 calls: the sum's bits reach bit 41 at most */
         return;
     }
+    uint64_t sum = window & (CYCLE_WINDOW_CALL - 1u);
     uint32_t saturated = (sum > 0xFFFFFFFFu) ? 0xFFFFFFFFu : (uint32_t)sum;
     self->logs.cycles_mean = (float)saturated / (float)CYCLE_WINDOW_CALLS;
-    k->cycle_window_sum = 0u;
-    k->cycle_window_left = CYCLE_WINDOW_CALLS;
+    k->cycle_window = 0u;
 }
 
 /* First init after boot. The tunables hold the crazyflie preset (their static initialiser)
@@ -846,8 +848,7 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     self->stab.rejected_at_last_step = self->param_side.rejected;
     self->stab.apply_rejected = 0u;
     update_rejected_log(self);
-    self->step.cycle_window_sum = 0u;
-    self->step.cycle_window_left = CYCLE_WINDOW_CALLS;
+    self->step.cycle_window = 0u;
     cycle_counter_enable();
 }
 

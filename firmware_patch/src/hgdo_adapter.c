@@ -890,7 +890,7 @@ static inline __attribute__((always_inline)) void keep_attitude(adapter_t *st,
    keeps exactly what the core read of an accepted tick (hgdo_step_reads before the step,
    unless the caller knows it reads everything): a new position-mode setpoint that arrives off
    the outer grid is read (and kept) on the next outer tick, and the ticks until then convert
-   again. Out of line, as step_attitude: each has its own frame, and the skipped tick neither. */
+   again. Out of line: its frame is its own, and the ticks that do not convert need none. */
 static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
                                                      const setpoint_t *setpoint,
                                                      const sensorData_t *sensors,
@@ -935,7 +935,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
 /* An inner-only tick of steady flight: convert and keep only the attitude (the setpoint is
    the accepted one). False, with nothing done, if the state's attitude is bad: the caller
    then converts everything, which hands the bad input to the core's fault path. */
-static __attribute__((noinline)) bool step_attitude(hgdo_adapter_t *self,
+static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *self,
                                                     const sensorData_t *sensors,
                                                     const state_t *state, uint32_t tick)
 {
@@ -1023,10 +1023,14 @@ static __attribute__((noinline)) void step_general(hgdo_adapter_t *self)
             return;
         }
     }
-    if (reads != HGDO_READS_ATTITUDE || !step_attitude(self, k->sensors, k->state, tick)) {
-        step_converted(self, setpoint, k->sensors, k->state, tick, reads == HGDO_READS_ALL);
+    if (reads == HGDO_READS_ATTITUDE) {
+        step_inner(self);
+    } else if (reads == HGDO_READS_ALL) {
+        step_outer(self);
+    } else {
+        step_converted(self, setpoint, k->sensors, k->state, tick, false);
+        finish_step(self);
     }
-    finish_step(self);
 }
 
 /*

@@ -699,12 +699,9 @@ static inline __attribute__((always_inline)) void write_control(const hgdo_adapt
         control->torqueZ = cut ? 0.0f : o->torque_nm[2];
     } else {
         control->controlMode = controlModeForce;
-        /* loaded all, then stored all: one LDM and one STM */
-        float m0 = o->motor[0], m1 = o->motor[1], m2 = o->motor[2], m3 = o->motor[3];
-        control->normalizedForces[0] = m0;
-        control->normalizedForces[1] = m1;
-        control->normalizedForces[2] = m2;
-        control->normalizedForces[3] = m3;
+        for (int i = 0; i < 4; i++) {
+            control->normalizedForces[i] = o->motor[i];
+        }
     }
 }
 
@@ -1034,18 +1031,18 @@ static __attribute__((noinline)) void step_general(hgdo_adapter_t *self)
 }
 
 /*
- * Every tick. A steady skipped tick (4 in 10 at the default rates) is done here: it is the
- * tick step_general would run with nothing new, i.e. no published set (seq == applied_seq:
- * apply_published_params does nothing), a steady tick whose hgdo_reads_of is
- * HGDO_READS_MODE, and no rejected write to log. Its hold is hgdo_hold_unread_tick on an
- * output that holds all of it but the flags already: a steady tick follows a tick the core
- * accepted in position mode (steady_position is set only then, and cleared by init, by a
- * parameter apply and by every rejected tick), so st->out.status is HGDO_OK and st->out.motor
- * equals ctrl.last_motor bit for bit (hgdo_step ends every accepted position-mode tick with
- * the two equal: an inner tick commits last_motor from out->motor's bits, any other copies
- * last_motor into out->motor, as the hold itself does; nothing else writes either between
- * steps). The arguments go to self->step first: the out-of-line parts take them from there,
- * so this path holds no argument in a register and saves none.
+ * Every tick. A steady skipped tick (every other tick at the default rates) is done here,
+ * exactly as step_general would do it: no published set (seq == applied_seq, so
+ * apply_published_params would do nothing), a steady tick whose hgdo_reads_of is
+ * HGDO_READS_MODE, no rejected write to log. Its hold writes only the flags of what
+ * hgdo_hold_unread_tick writes, because st->out holds the rest already: a steady tick follows
+ * a tick the core accepted in position mode (steady_position is set only then; init, a
+ * parameter apply and every rejected tick clear it), so st->out.status is HGDO_OK, and
+ * st->out.motor equals ctrl.last_motor bit for bit (hgdo_step ends every accepted
+ * position-mode tick with the two equal: an inner tick commits last_motor from the bits of
+ * out->motor, any other tick copies last_motor into out->motor, as the hold itself does; and
+ * nothing writes either between steps). The arguments go to self->step first: the out-of-line
+ * parts take them from there, so this path keeps no argument in a register and saves none.
  */
 static inline __attribute__((always_inline)) void
 adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,

@@ -875,6 +875,25 @@ static inline __attribute__((always_inline)) bool same_modes(const setpoint_mode
     return diff == 0u;
 }
 
+/* Modes copied as 32-bit words, as same_modes reads them (on the vehicle two loads and two
+   stores, where a struct copy moves the seven bytes one by one). */
+static inline __attribute__((always_inline)) void copy_modes(setpoint_mode_t *dst,
+                                                             const setpoint_mode_t *src)
+{
+    unsigned char *pd = (unsigned char *)dst;
+    const unsigned char *ps = (const unsigned char *)src;
+    uint32_t w;
+    size_t i = 0u;
+    for (; i + 4u <= sizeof(setpoint_mode_t); i += 4u) {
+        memcpy(&w, ps + i, 4u);
+        memcpy(pd + i, &w, 4u);
+    }
+    if (i < sizeof(setpoint_mode_t)) { /* the last word overlaps the one before */
+        memcpy(&w, ps + sizeof(setpoint_mode_t) - 4u, 4u);
+        memcpy(pd + sizeof(setpoint_mode_t) - 4u, &w, 4u);
+    }
+}
+
 /* The attitude measurement (what an inner-only tick reads) into the kept input. */
 static inline __attribute__((always_inline)) void keep_attitude(adapter_t *st,
                                                                 const hgdo_measurement_t *m)
@@ -925,7 +944,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     }
     if (kind == HGDO_SP_POSITION) {
         st->steady_position = true;
-        st->accepted_modes = setpoint->mode;
+        copy_modes(&st->accepted_modes, &setpoint->mode);
     }
 }
 

@@ -683,28 +683,6 @@ static inline __attribute__((always_inline)) bool wrench_finite(const hgdo_outpu
            magnitude_bits(o->torque_nm[1]) <= limit && magnitude_bits(o->torque_nm[2]) <= limit;
 }
 
-static inline __attribute__((always_inline)) void write_control(const hgdo_adapter_t *self,
-                                                                control_t *control)
-{
-    const hgdo_output_t *o = &self->stab.out;
-    if (self->stab.out_mode == HGDO_OUT_FORCE_TORQUE) {
-        /* the wrench our mixer applied: the firmware's identical X allocation then gives the
-           same motor forces. It follows the core's schedule: held while the core holds, zero
-           once it cuts (and never a non-finite value). */
-        bool cut = (o->event_flags & HGDO_FLAG_CUT) != 0u || !wrench_finite(o);
-        control->controlMode = controlModeForceTorque;
-        control->thrustSi = cut ? 0.0f : o->thrust_n;
-        control->torqueX = cut ? 0.0f : o->torque_nm[0];
-        control->torqueY = cut ? 0.0f : o->torque_nm[1];
-        control->torqueZ = cut ? 0.0f : o->torque_nm[2];
-    } else {
-        control->controlMode = controlModeForce;
-        for (int i = 0; i < 4; i++) {
-            control->normalizedForces[i] = o->motor[i];
-        }
-    }
-}
-
 /* The applied wrench (thrust_n, then the three torque_nm) to the logs' thrust and torque, in
    one copy (LDM/STM). */
 _Static_assert(offsetof(adapter_logs_t, torque) == offsetof(adapter_logs_t, thrust) + sizeof(float),
@@ -720,16 +698,40 @@ static inline __attribute__((always_inline)) void log_applied_wrench(adapter_log
            (const char *)o + offsetof(hgdo_output_t, thrust_n), 4u * sizeof(float));
 }
 
-static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self,
-                                                              const control_t *control)
+/* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
+   force mode the one the mixer applied. */
+static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
+                                                                control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
-    if (control->controlMode == controlModeForceTorque) {
-        self->logs.thrust = control->thrustSi; /* what was sent */
-        copy3(self->logs.torque, control->torque);
+    if (self->stab.out_mode == HGDO_OUT_FORCE_TORQUE) {
+        /* the wrench our mixer applied: the firmware's identical X allocation then gives the
+           same motor forces. It follows the core's schedule: held while the core holds, zero
+           once it cuts (and never a non-finite value). */
+        bool cut = (o->event_flags & HGDO_FLAG_CUT) != 0u || !wrench_finite(o);
+        float thrust = cut ? 0.0f : o->thrust_n;
+        float torque[3] = {cut ? 0.0f : o->torque_nm[0], cut ? 0.0f : o->torque_nm[1],
+                           cut ? 0.0f : o->torque_nm[2]};
+        control->controlMode = controlModeForceTorque;
+        control->thrustSi = thrust;
+        control->torqueX = torque[0];
+        control->torqueY = torque[1];
+        control->torqueZ = torque[2];
+        self->logs.thrust = thrust;
+        copy3(self->logs.torque, torque);
     } else {
+        control->controlMode = controlModeForce;
+        for (int i = 0; i < 4; i++) {
+            control->normalizedForces[i] = o->motor[i];
+        }
         log_applied_wrench(&self->logs, o);
     }
+}
+
+/* The other logs of a step that read its inputs. */
+static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self)
+{
+    const hgdo_output_t *o = &self->stab.out;
     self->logs.status = (int8_t)o->status;
     self->logs.flags = (uint16_t)o->event_flags;
     self->logs.setpoint_kind = (uint8_t)self->stab.setpoint_kind;
@@ -977,7 +979,7 @@ static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 {
     control_t *control = self->step.control;
     write_control(self, control);
-    update_logs(self, control);
+    update_logs(self);
     log_cycles(self, cycle_counter() - self->step.start);
 }
 

@@ -136,6 +136,7 @@ typedef struct {
 
 /* ---- logged values (log group "hgdo") ----------------------------------------------------- */
 #define CYCLE_WINDOW_CALLS 1000u /* cycMean: 1 s of 1 kHz steps */
+#define CYCLE_WINDOW_CALL (1ull << 42) /* one call in the window word (log_cycles) */
 
 /* d1*, d2*, s1*, s2* are logged straight from the core's output (stab.out), not copied. */
 typedef struct {
@@ -165,9 +166,10 @@ typedef struct {
     uint32_t rejected;
 } param_side_t;
 
+/* The fields the adapter itself reads or writes every tick first, the core's controller (which
+   it reaches through a pointer) last: a float field within 1 KiB of the instance is one load
+   or store from its address (VLDR/VSTR and the compiler's float moves encode no more). */
 typedef struct {
-    hgdo_controller_t ctrl;
-    hgdo_params_t params;           /* applied */
     hgdo_measurement_t meas;        /* last accepted input (bad ticks never land here) */
     hgdo_setpoint_t sp;
     hgdo_output_t out;
@@ -184,9 +186,23 @@ typedef struct {
                                        or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
     uint32_t apply_rejected;        /* published sets the core refused (the check passed) */
-    uint32_t cycle_window_sum;
-    uint32_t cycle_window_calls;
+    hgdo_params_t params;           /* applied */
+    hgdo_controller_t ctrl;
 } adapter_t;
+
+/* The stabilizer task's every-tick scratch: the step's arguments, kept for its out-of-line
+   parts (adapter_step), and the cycle window. First in the instance, the logs and the
+   stabilizer task's state after it, so that the every-tick path reaches all of it at offsets
+   LDRD/STRD/VLDR/VSTR encode (< 1 KiB). */
+typedef struct {
+    control_t *control;             /* the arguments of the step in progress */
+    const sensorData_t *sensors;
+    const state_t *state;
+    const setpoint_t *setpoint;
+    uint32_t tick;
+    uint32_t start;                 /* the cycle counter at its start */
+    uint64_t cycle_window;          /* the window: calls (bits 42..) and exact sum (log_cycles) */
+} adapter_step_scratch_t;
 
 /* The crazyflie preset's values: the firmware reports a parameter's default from the .data
    image, so these are what cflib reads as defaults (test_adapter_safety checks them against
@@ -205,12 +221,13 @@ typedef struct {
    and log tables are a thin wrapper over one static instance (firmware_adapter, at the end);
    the host build makes as many independent instances as it likes. */
 struct hgdo_adapter {
+    adapter_step_scratch_t step;    /* stabilizer task, every tick */
+    adapter_logs_t logs;
+    adapter_t stab;                 /* stabilizer task */
     adapter_tunables_t tunables;    /* the param variables (param task input) */
     adapter_airframe_t airframe;    /* read-only on the vehicle: the firmware's macros */
     param_side_t param_side;        /* param task */
     published_params_t published;   /* param task -> stabilizer task */
-    adapter_t stab;                 /* stabilizer task */
-    adapter_logs_t logs;
 };
 
 static const adapter_tunables_t tunable_defaults = ADAPTER_TUNABLE_DEFAULTS;
@@ -338,6 +355,15 @@ static void on_preset_write(hgdo_adapter_t *self)
     accept_or_restore(self, &next, preset);
 }
 
+/* nRejPar from its three terms: it is written whenever one of them changes (init, a
+   rejected apply, a step that sees a new param-task rejection), so it always equals
+   rejected_at_last_step - rejected_at_init + apply_rejected. */
+static void update_rejected_log(hgdo_adapter_t *self)
+{
+    self->logs.rejected_params = self->stab.rejected_at_last_step - self->stab.rejected_at_init +
+                                 self->stab.apply_rejected;
+}
+
 /* Apply the set published under seq if it was read whole (out of line: it runs only on the
    first step after a parameter write). */
 static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *self,
@@ -359,6 +385,7 @@ static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *
         self->stab.out_mode = out_mode;
     } else {
         self->stab.apply_rejected++;
+        update_rejected_log(self);
     }
 }
 
@@ -385,21 +412,6 @@ static bool finite_abs_below(float v, float limit)
     return v >= -limit && v <= limit; /* false for NaN */
 }
 
-/* The norm check alone covers every component: a NaN or Inf component, or one whose square
-   overflows, makes n NaN or Inf (the squares are >= 0, so no Inf - Inf), and |n - 1| <= 0.02
-   bounds each |component| by sqrt(1.02). Inline: the state's quaternion is checked every
-   step, and the call cost 7 instructions. */
-static inline __attribute__((always_inline)) bool quaternion_valid(const quaternion_t *q)
-{
-    float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w;
-    return finite_abs_below(n - 1.0f, QUATERNION_NORM_SQ_TOLERANCE);
-}
-
-/* Estimator angles in degrees, accepted within their ranges (atan2: +-180, asin: +-90) plus a
-   0.01 deg rounding margin; anything else (NaN, Inf, a corrupt value) is bad input. */
-#define ATTITUDE_ROLL_YAW_LIMIT_DEG 180.01f
-#define ATTITUDE_PITCH_LIMIT_DEG 90.01f
-
 /* |x| <= limit on the IEEE-754 patterns, sign shifted out: for non-negative floats the
    order of the patterns is the order of the values, and NaN and Inf lie above every finite
    limit, so this is exactly finite_abs_below(x, limit), in integer compares (no VCMP/VMRS). */
@@ -409,6 +421,22 @@ static inline uint32_t magnitude_bits(float x)
     memcpy(&bits, &x, sizeof bits);
     return bits << 1;
 }
+
+/* The norm check alone covers every component: a NaN or Inf component, or one whose square
+   overflows, makes n NaN or Inf (the squares are >= 0, so no Inf - Inf), and |n - 1| <= 0.02
+   bounds each |component| by sqrt(1.02). Inline: the state's quaternion is checked every
+   step, and the call cost 7 instructions. The bound on the bit patterns (magnitude_bits):
+   exactly finite_abs_below(n - 1, 0.02), one integer compare for two VCMP/VMRS pairs. */
+static inline __attribute__((always_inline)) bool quaternion_valid(const quaternion_t *q)
+{
+    float n = q->x * q->x + q->y * q->y + q->z * q->z + q->w * q->w;
+    return magnitude_bits(n - 1.0f) <= magnitude_bits(QUATERNION_NORM_SQ_TOLERANCE);
+}
+
+/* Estimator angles in degrees, accepted within their ranges (atan2: +-180, asin: +-90) plus a
+   0.01 deg rounding margin; anything else (NaN, Inf, a corrupt value) is bad input. */
+#define ATTITUDE_ROLL_YAW_LIMIT_DEG 180.01f
+#define ATTITUDE_PITCH_LIMIT_DEG 90.01f
 
 /* Inline: every step that reads the state checks it, and the call cost 5 instructions. */
 static inline __attribute__((always_inline)) bool attitude_valid(const attitude_t *a)
@@ -646,7 +674,7 @@ static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint
     return kind;
 }
 
-static bool wrench_finite(const hgdo_output_t *o)
+static inline __attribute__((always_inline)) bool wrench_finite(const hgdo_output_t *o)
 {
     /* the applied wrench of a mixer on clamped motor forces: far inside these bounds; compared
        on the bit patterns (magnitude_bits: exact, false for NaN), no VCMP/VMRS pairs */
@@ -655,7 +683,24 @@ static bool wrench_finite(const hgdo_output_t *o)
            magnitude_bits(o->torque_nm[1]) <= limit && magnitude_bits(o->torque_nm[2]) <= limit;
 }
 
-static inline __attribute__((always_inline)) void write_control(const hgdo_adapter_t *self,
+/* The applied wrench (thrust_n, then the three torque_nm) to the logs' thrust and torque, in
+   one copy (LDM/STM). */
+_Static_assert(offsetof(adapter_logs_t, torque) == offsetof(adapter_logs_t, thrust) + sizeof(float),
+               "logs: thrust, then torque");
+_Static_assert(offsetof(hgdo_output_t, torque_nm) ==
+                   offsetof(hgdo_output_t, thrust_n) + sizeof(float),
+               "hgdo_output_t: thrust_n, then torque_nm");
+
+static inline __attribute__((always_inline)) void log_applied_wrench(adapter_logs_t *logs,
+                                                                     const hgdo_output_t *o)
+{
+    memcpy((char *)logs + offsetof(adapter_logs_t, thrust),
+           (const char *)o + offsetof(hgdo_output_t, thrust_n), 4u * sizeof(float));
+}
+
+/* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
+   force mode the one the mixer applied. */
+static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
                                                                 control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
@@ -664,43 +709,40 @@ static inline __attribute__((always_inline)) void write_control(const hgdo_adapt
            same motor forces. It follows the core's schedule: held while the core holds, zero
            once it cuts (and never a non-finite value). */
         bool cut = (o->event_flags & HGDO_FLAG_CUT) != 0u || !wrench_finite(o);
+        float thrust = cut ? 0.0f : o->thrust_n;
+        float torque[3] = {cut ? 0.0f : o->torque_nm[0], cut ? 0.0f : o->torque_nm[1],
+                           cut ? 0.0f : o->torque_nm[2]};
         control->controlMode = controlModeForceTorque;
-        control->thrustSi = cut ? 0.0f : o->thrust_n;
-        control->torqueX = cut ? 0.0f : o->torque_nm[0];
-        control->torqueY = cut ? 0.0f : o->torque_nm[1];
-        control->torqueZ = cut ? 0.0f : o->torque_nm[2];
+        control->thrustSi = thrust;
+        control->torqueX = torque[0];
+        control->torqueY = torque[1];
+        control->torqueZ = torque[2];
+        self->logs.thrust = thrust;
+        copy3(self->logs.torque, torque);
     } else {
         control->controlMode = controlModeForce;
         for (int i = 0; i < 4; i++) {
             control->normalizedForces[i] = o->motor[i];
         }
+        log_applied_wrench(&self->logs, o);
     }
 }
 
-static void update_rejected_log(hgdo_adapter_t *self)
-{
-    self->logs.rejected_params =
-        self->param_side.rejected - self->stab.rejected_at_init + self->stab.apply_rejected;
-}
-
-static void update_logs(hgdo_adapter_t *self, const control_t *control)
+/* The other logs of a step that read its inputs. */
+static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self)
 {
     const hgdo_output_t *o = &self->stab.out;
-    if (control->controlMode == controlModeForceTorque) {
-        self->logs.thrust = control->thrustSi; /* what was sent */
-        copy3(self->logs.torque, control->torque);
-    } else {
-        self->logs.thrust = o->thrust_n;
-        copy3(self->logs.torque, o->torque_nm);
-    }
     self->logs.status = (int8_t)o->status;
     self->logs.flags = (uint16_t)o->event_flags;
     self->logs.setpoint_kind = (uint8_t)self->stab.setpoint_kind;
     if (o->status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
-    self->stab.rejected_at_last_step = self->param_side.rejected;
-    update_rejected_log(self);
+    uint32_t rejected = self->param_side.rejected;
+    if (rejected != self->stab.rejected_at_last_step) {
+        self->stab.rejected_at_last_step = rejected;
+        update_rejected_log(self);
+    }
 }
 
 /* The cycle logs, on every step. */
@@ -711,16 +753,22 @@ static inline __attribute__((always_inline)) void log_cycles(hgdo_adapter_t *sel
     if (cycles > self->logs.cycles_max) {
         self->logs.cycles_max = cycles;
     }
-    /* mean over each complete window of 1000 calls, from an exact integer sum (saturating:
-       1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below 2^32) */
-    uint32_t room = 0xFFFFFFFFu - self->stab.cycle_window_sum;
-    self->stab.cycle_window_sum += (cycles < room) ? cycles : room;
-    self->stab.cycle_window_calls++;
-    if (self->stab.cycle_window_calls == CYCLE_WINDOW_CALLS) {
-        self->logs.cycles_mean = (float)self->stab.cycle_window_sum / (float)CYCLE_WINDOW_CALLS;
-        self->stab.cycle_window_sum = 0u;
-        self->stab.cycle_window_calls = 0u;
+    /* mean over each complete window of 1000 calls, from an exact integer sum saturated at
+       2^32 - 1 (1000 calls of 1 ms at 168 MHz are 1.7e8 cycles, far below). One 64-bit word
+       holds the window: the exact sum in bits 0..41 (1000 terms below 2^32 each stay below
+       2^42) and the calls from bit 42 on, so one 64-bit addition counts the call and adds
+       its cycles; a sum of non-negative terms saturated at each addition (as the stored
+       uint32 sum was) is the exact sum saturated once, at the end. */
+    adapter_step_scratch_t *k = &self->step;
+    uint64_t window = k->cycle_window + CYCLE_WINDOW_CALL + cycles;
+    if ((uint32_t)(window >> 32) < (uint32_t)((CYCLE_WINDOW_CALLS * CYCLE_WINDOW_CALL) >> 32)) {
+        k->cycle_window = window; /* below 1000 calls: the sum's bits reach bit 41 at most */
+        return;
     }
+    uint64_t sum = window & (CYCLE_WINDOW_CALL - 1u);
+    uint32_t saturated = (sum > 0xFFFFFFFFu) ? 0xFFFFFFFFu : (uint32_t)sum;
+    self->logs.cycles_mean = (float)saturated / (float)CYCLE_WINDOW_CALLS;
+    k->cycle_window = 0u;
 }
 
 /* First init after boot. The tunables hold the crazyflie preset (their static initialiser)
@@ -799,8 +847,7 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     self->stab.rejected_at_last_step = self->param_side.rejected;
     self->stab.apply_rejected = 0u;
     update_rejected_log(self);
-    self->stab.cycle_window_sum = 0u;
-    self->stab.cycle_window_calls = 0u;
+    self->step.cycle_window = 0u;
     cycle_counter_enable();
 }
 
@@ -830,6 +877,25 @@ static inline __attribute__((always_inline)) bool same_modes(const setpoint_mode
     return diff == 0u;
 }
 
+/* Modes copied as 32-bit words, as same_modes reads them (on the vehicle two loads and two
+   stores, where a struct copy moves the seven bytes one by one). */
+static inline __attribute__((always_inline)) void copy_modes(setpoint_mode_t *dst,
+                                                             const setpoint_mode_t *src)
+{
+    unsigned char *pd = (unsigned char *)dst;
+    const unsigned char *ps = (const unsigned char *)src;
+    uint32_t w;
+    size_t i = 0u;
+    for (; i + 4u <= sizeof(setpoint_mode_t); i += 4u) {
+        memcpy(&w, ps + i, 4u);
+        memcpy(pd + i, &w, 4u);
+    }
+    if (i < sizeof(setpoint_mode_t)) { /* the last word overlaps the one before */
+        memcpy(&w, ps + sizeof(setpoint_mode_t) - 4u, 4u);
+        memcpy(pd + sizeof(setpoint_mode_t) - 4u, &w, 4u);
+    }
+}
+
 /* The attitude measurement (what an inner-only tick reads) into the kept input. */
 static inline __attribute__((always_inline)) void keep_attitude(adapter_t *st,
                                                                 const hgdo_measurement_t *m)
@@ -842,7 +908,7 @@ static inline __attribute__((always_inline)) void keep_attitude(adapter_t *st,
    keeps exactly what the core read of an accepted tick (hgdo_step_reads before the step,
    unless the caller knows it reads everything): a new position-mode setpoint that arrives off
    the outer grid is read (and kept) on the next outer tick, and the ticks until then convert
-   again. Out of line, as step_attitude: each has its own frame, and the skipped tick neither. */
+   again. Out of line: its frame is its own, and the ticks that do not convert need none. */
 static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
                                                      const setpoint_t *setpoint,
                                                      const sensorData_t *sensors,
@@ -880,14 +946,14 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     }
     if (kind == HGDO_SP_POSITION) {
         st->steady_position = true;
-        st->accepted_modes = setpoint->mode;
+        copy_modes(&st->accepted_modes, &setpoint->mode);
     }
 }
 
 /* An inner-only tick of steady flight: convert and keep only the attitude (the setpoint is
    the accepted one). False, with nothing done, if the state's attitude is bad: the caller
    then converts everything, which hands the bad input to the core's fault path. */
-static __attribute__((noinline)) bool step_attitude(hgdo_adapter_t *self,
+static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *self,
                                                     const sensorData_t *sensors,
                                                     const state_t *state, uint32_t tick)
 {
@@ -908,24 +974,48 @@ static __attribute__((noinline)) bool step_attitude(hgdo_adapter_t *self,
     return true;
 }
 
-/* Output and logs of a step that read its inputs. */
-static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self, control_t *control,
-                                                  uint32_t start)
+/* Output and logs of a step that read its inputs (out of line: its callers tail-call it). */
+static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 {
+    control_t *control = self->step.control;
     write_control(self, control);
-    update_logs(self, control);
-    log_cycles(self, cycle_counter() - start);
+    update_logs(self);
+    log_cycles(self, cycle_counter() - self->step.start);
 }
 
 /* hgdo_step_reads is not yet known (the tick is not steady position-mode flight). */
 #define READS_UNKNOWN 0xFFu
 
-static inline __attribute__((always_inline)) void
-adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
-             const sensorData_t *sensors, const state_t *state,
-             const stabilizerStep_t stabilizerStep)
+/*
+ * The step's out-of-line parts, on the arguments in self->step. adapter_step (the every-tick
+ * path) does a steady skipped tick itself and hands every other tick to one of these:
+ *  - step_general: any tick, from the start (a new parameter set, a write the param task
+ *    rejected on a skipped tick, a tick that is not steady position-mode flight);
+ *  - step_inner, step_outer: a steady tick that adapter_step found reads the attitude (an
+ *    inner-only tick) or everything (an outer tick), with no new parameter set: what
+ *    step_general does on such a tick, without deciding it again.
+ */
+static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
 {
-    uint32_t start = cycle_counter();
+    const adapter_step_scratch_t *k = &self->step;
+    if (!step_attitude(self, k->sensors, k->state, k->tick)) {
+        step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
+    }
+    finish_step(self);
+}
+
+static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
+{
+    const adapter_step_scratch_t *k = &self->step;
+    step_converted(self, k->setpoint, k->sensors, k->state, k->tick, true);
+    finish_step(self);
+}
+
+static __attribute__((noinline)) void step_general(hgdo_adapter_t *self)
+{
+    const adapter_step_scratch_t *k = &self->step;
+    const setpoint_t *setpoint = k->setpoint;
+    uint32_t tick = k->tick;
     apply_published_params(self);
     adapter_t *st = &self->stab;
     /* A steady position-mode tick (the last one accepted, the same setpoint modes) reads less
@@ -933,7 +1023,7 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
        stands), the state on inner ticks only; a tick that reads neither is done here. */
     uint32_t reads = READS_UNKNOWN;
     if (st->steady_position && same_modes(&setpoint->mode, &st->accepted_modes)) {
-        reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
+        reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, tick);
         if (reads == HGDO_READS_MODE) {
             /* the core's step of the tick (hgdo_step runs the same); its output equals the
                last one, which control_t still holds: the stabilizer's control_t persists
@@ -947,14 +1037,67 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
                 self->stab.rejected_at_last_step = rejected;
                 update_rejected_log(self);
             }
-            log_cycles(self, cycle_counter() - start);
+            log_cycles(self, cycle_counter() - k->start);
             return;
         }
     }
-    if (reads != HGDO_READS_ATTITUDE || !step_attitude(self, sensors, state, stabilizerStep)) {
-        step_converted(self, setpoint, sensors, state, stabilizerStep, reads == HGDO_READS_ALL);
+    if (reads == HGDO_READS_ATTITUDE) {
+        step_inner(self);
+    } else if (reads == HGDO_READS_ALL) {
+        step_outer(self);
+    } else {
+        step_converted(self, setpoint, k->sensors, k->state, tick, false);
+        finish_step(self);
     }
-    finish_step(self, control, start);
+}
+
+/*
+ * Every tick. A steady skipped tick (every other tick at the default rates) is done here,
+ * exactly as step_general would do it: no published set (seq == applied_seq, so
+ * apply_published_params would do nothing), a steady tick whose hgdo_reads_of is
+ * HGDO_READS_MODE, no rejected write to log. Its hold writes only the flags of what
+ * hgdo_hold_unread_tick writes, because st->out holds the rest already: a steady tick follows
+ * a tick the core accepted in position mode (steady_position is set only then; init, a
+ * parameter apply and every rejected tick clear it), so st->out.status is HGDO_OK, and
+ * st->out.motor equals ctrl.last_motor bit for bit (hgdo_step ends every accepted
+ * position-mode tick with the two equal: an inner tick commits last_motor from the bits of
+ * out->motor, any other tick copies last_motor into out->motor, as the hold itself does; and
+ * nothing writes either between steps). The arguments go to self->step first: the out-of-line
+ * parts take them from there, so this path keeps no argument in a register and saves none.
+ */
+static inline __attribute__((always_inline)) void
+adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
+             const sensorData_t *sensors, const state_t *state,
+             const stabilizerStep_t stabilizerStep)
+{
+    uint32_t start = cycle_counter();
+    adapter_step_scratch_t *k = &self->step;
+    k->control = control;
+    k->sensors = sensors;
+    k->state = state;
+    k->setpoint = setpoint;
+    k->tick = stabilizerStep;
+    k->start = start;
+    adapter_t *st = &self->stab;
+    if (self->published.seq == st->applied_seq && st->steady_position &&
+        same_modes(&setpoint->mode, &st->accepted_modes)) {
+        uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
+        if (reads == HGDO_READS_MODE && self->param_side.rejected == st->rejected_at_last_step) {
+            st->out.event_flags = 0u; /* the hold: see above */
+            self->logs.flags = 0u;
+            log_cycles(self, cycle_counter() - start);
+            return;
+        }
+        if (reads == HGDO_READS_ATTITUDE) {
+            step_inner(self);
+            return;
+        }
+        if (reads == HGDO_READS_ALL) {
+            step_outer(self);
+            return;
+        }
+    }
+    step_general(self);
 }
 
 #if !defined(__ARM_ARCH_7EM__)

@@ -31,10 +31,11 @@ BUDGET = json.loads((ROOT / "bench" / "budget.json").read_text())
 MISSING = bench._m4_missing()
 pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".join(MISSING))
 
-# The issue-12 targets (as flown). None is reached yet (mean 974, full 1943, skipped 428 on
-# branch cost-optimise), so they are printed with the distance to go; the budget gates what
-# is reached, and a target joins the gate once met.
+# The issue-12 targets (as flown), printed with the distance to go; the budget gates what is
+# reached, and a target joins the gate once met (REACHED_TARGETS: the skipped tick, 52 since
+# the third round; the mean, 529, and the full tick, 1627, are not reached).
 TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
+REACHED_TARGETS = ("skipped_tick_insns",)
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +73,9 @@ def test_instruction_budget(figures, row):
         print("  issue-12 targets: " + ", ".join(
             f"{k} <= {t} (now {v[k]:.0f}, {'reached' if v[k] <= t else 'not yet reached'})"
             for k, t in TARGETS.items()))
+    if row == "as_flown":
+        for k in REACHED_TARGETS:
+            assert v[k] <= TARGETS[k], f"{k}: the reached issue-12 target was lost"
     assert v["full_tick_insns"] <= b["full_tick_insns"], "the worst full tick went over"
     assert v["skipped_tick_insns"] <= b["skipped_tick_insns"], "the worst skipped tick went over"
     assert v["mean_insns_per_tick"] <= b["mean_insns_per_tick"], "the 1 kHz mean went over"

@@ -131,4 +131,74 @@ HGDO_INLINE void hgdo_sincosf(float x, float *sin_out, float *cos_out)
     hgdo_sincosf_in_domain(x, sin_out, cos_out);
 }
 
+/*
+ * atan2(y, x) for x > 0 (the core's only use: the attitude command, atan2(., u_z) with
+ * u_z >= uz_min > 0), in float32 arithmetic only, the same bits on the host and the target.
+ * Measured against double-precision atan (tests/c/test_fastmath.c): the kernel atan(t) has a
+ * maximum error of 0.837 ulp on every float32 with |t| <= 1, both signs (99.87 % correctly
+ * rounded); atan2 at most 1.52 ulp on 2.1e8 (y, x) pairs (every 31st finite float32 y for
+ * x = 9.81, every 4099th for 72 x across [0.01, 50] and at binade edges). The quotient's
+ * rounding (0.5 ulp of y/x) is the larger part: where atan(t) falls a binade below t it is
+ * 1 ulp of the result. newlib's and glibc's atan2f use the same quotient.
+ *
+ * Method: |y| <= x: atan(y/x); |y| > x: sign(y) pi/2 - atan(x/y), pi/2 in two parts. atan(t)
+ * on |t| <= 1 is t + t^3 A(t^2), a minimax polynomial of degree 8 in t^2 for the relative
+ * error (2.7e-9 with the coefficients rounded to float32, tools/fastmath_coefficients.py),
+ * evaluated with its main rounding errors compensated (hgdo_atan_unit).
+ */
+#define HGDO_ATAN_A1_F -0x1.55553ep-2f
+#define HGDO_ATAN_A2_F 0x1.9991e4p-3f
+#define HGDO_ATAN_A3_F -0x1.242086p-3f
+#define HGDO_ATAN_A4_F 0x1.c08c48p-4f
+#define HGDO_ATAN_A5_F -0x1.5808c4p-4f
+#define HGDO_ATAN_A6_F 0x1.da272ep-5f
+#define HGDO_ATAN_A7_F -0x1.fd73aep-6f
+#define HGDO_ATAN_A8_F 0x1.641384p-7f
+#define HGDO_ATAN_A9_F -0x1.d32e8ap-10f
+#define HGDO_PIO2_HI_F 0x1.921fb6p+0f   /* pi/2 rounded to float32 (4.4e-8 high) */
+#define HGDO_PIO2_LO_F -0x1.777a5cp-25f /* pi/2 - HGDO_PIO2_HI_F, rounded */
+
+/* atan(t) for |t| <= 1 (NaN in, NaN out): t + s with s = t^3 A(t^2) compensated: the
+   rounding errors of t^2 (z_lo), of t^3 (t3_lo) and of A's last step (a_lo, exact by
+   Sterbenz: A lies within a factor 2 of A1) folded into s to first order, so that s carries
+   about 0.1 ulp of the result and t + s rounds once. */
+HGDO_INLINE float hgdo_atan_unit(float t)
+{
+    float z = t * t;
+    float z_lo = fmaf(t, t, -z);
+    float b = fmaf(fmaf(fmaf(fmaf(HGDO_ATAN_A9_F, z, HGDO_ATAN_A8_F), z, HGDO_ATAN_A7_F), z,
+                        HGDO_ATAN_A6_F),
+                   z, HGDO_ATAN_A5_F);
+    b = fmaf(fmaf(fmaf(b, z, HGDO_ATAN_A4_F), z, HGDO_ATAN_A3_F), z, HGDO_ATAN_A2_F);
+    float a = fmaf(b, z, HGDO_ATAN_A1_F);
+    float a_lo = fmaf(b, z_lo, fmaf(b, z, HGDO_ATAN_A1_F - a));
+    float t3 = t * z;
+    float t3_lo = fmaf(t, z_lo, fmaf(t, z, -t3));
+    float s = fmaf(t3, a, fmaf(t3, a_lo, t3_lo * a));
+    return t + s;
+}
+
+/* atan2(y, x) for 0 < x < Inf and finite y, without the domain check (the caller's: see
+   hgdo_atan2f_positive_x). */
+HGDO_INLINE float hgdo_atan2f_in_domain(float y, float x)
+{
+    if (hgdo_magnitude_bits(y) <= hgdo_magnitude_bits(x)) {
+        return hgdo_atan_unit(y / x); /* |y| <= x: |y/x| <= 1 */
+    }
+    float pio2_hi = (y < 0.0f) ? -HGDO_PIO2_HI_F : HGDO_PIO2_HI_F;
+    float pio2_lo = (y < 0.0f) ? -HGDO_PIO2_LO_F : HGDO_PIO2_LO_F;
+    return pio2_hi + (pio2_lo - hgdo_atan_unit(x / y)); /* |x/y| < 1 */
+}
+
+/* atan2(y, x): the inline path for 0 < x < Inf and finite y (the domain is checked here),
+   libm's atan2f for everything else (x <= 0, NaN, Inf: never reached from a valid step). */
+HGDO_INLINE float hgdo_atan2f_positive_x(float y, float x)
+{
+    const uint32_t x_bits = hgdo_float_bits(x);
+    if (x_bits - 1u < 0x7f7fffffu && hgdo_magnitude_bits(y) < hgdo_magnitude_bits(INFINITY)) {
+        return hgdo_atan2f_in_domain(y, x); /* x's pattern in 1 .. 0x7f7fffff: 0 < x < Inf */
+    }
+    return atan2f(y, x);
+}
+
 #endif /* HGDO_FASTMATH_H */

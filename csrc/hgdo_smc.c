@@ -24,9 +24,9 @@ void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float e
     hgdo_euler_rates_trig(&t, gyro_radps, eta_dot);
 }
 
-/* cos(theta_d) out of line: inline, its temporaries across hgdo_smc_position's atan2f calls
+/* cos(theta_d) out of line: inline, its temporaries across hgdo_smc_position's atan2 calls
    took that frame from 48 to 104 bytes and the as-flown stack past its budget (480 > 464 B).
-   The argument comes from atan2f: |theta| <= pi, or NaN. */
+   The argument comes from hgdo_atan2f_positive_x: |theta| <= pi, or NaN. */
 static __attribute__((noinline)) float hgdo_cos_of_atan2(float theta)
 {
     float s, c;
@@ -72,8 +72,9 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     /* 3. eq:u3 with atan2: theta_d, then phi_d */
     float spsi, cpsi;
     hgdo_sincosf(sp->yaw_rad, &spsi, &cpsi);
-    float theta_d = atan2f(u[0] * cpsi + u[1] * spsi, u[2]);
-    float phi_d = atan2f(hgdo_cos_of_atan2(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
+    float theta_d = hgdo_atan2f_positive_x(u[0] * cpsi + u[1] * spsi, u[2]);
+    float phi_d =
+        hgdo_atan2f_positive_x(hgdo_cos_of_atan2(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
     /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped */
     float thrust = p->mass_kg * sqrtf(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {

@@ -1,10 +1,11 @@
-"""hgdo_sincosf gives the same bits on the Cortex-M4 as on the host.
+"""hgdo_sincosf and hgdo_atan2f_in_domain give the same bits on the Cortex-M4 as on the host.
 
 The function compiled with the firmware's flags (VFMA for fmaf) runs under unicorn on every
 4099th float32 of its domain, both signs, plus the edges; the host build (cc, -ffp-contract=off,
 fmaf from libm on x86-64 without -mfma) evaluates the same arguments. Every finite result must
 match bit for bit; a NaN may differ only in its sign bit (x86's default NaN is negative, ARM's
-positive). About 1 s. tests/c/test_fastmath.c measures the accuracy itself.
+positive). The same for atan2 on 4.8e5 (y, x > 0) pairs. About 2 s. tests/c/test_fastmath.c
+measures the accuracy itself.
 """
 import pathlib
 import shutil
@@ -56,6 +57,21 @@ void sincos_array(const float *in, float *out, unsigned n)
 }
 """
 
+# the second image/program: out[i] = atan2(in[2 i], in[2 i + 1]) on the inline path (x > 0)
+ATAN2_SWEEP = """
+#include "hgdo_internal.h"
+void sincos_array(const float *in, float *out, unsigned n);
+void sincos_array(const float *in, float *out, unsigned n)
+{
+    for (unsigned i = 0; i + 1 < n; i += 2) { /* pairs (y, x): atan2 and the kernel of y */
+        out[2 * i] = hgdo_atan2f_in_domain(in[i], in[i + 1]);
+        out[2 * i + 1] = hgdo_atan_unit(in[i] > 1.0f || in[i] < -1.0f ? 0.5f : in[i]);
+        out[2 * i + 2] = 0.0f;
+        out[2 * i + 3] = 0.0f;
+    }
+}
+"""
+
 HOST_MAIN = """
 #include <stdio.h>
 #include <stdlib.h>
@@ -87,12 +103,13 @@ def arguments() -> np.ndarray:
     return np.concatenate([bits, bits | np.uint32(0x80000000)]).view(np.float32)
 
 
-@needs_tools
-def test_cortex_m4_and_host_give_the_same_bits(tmp_path):
+def run_on_m4_and_host(tmp_path, sweep: str, x: np.ndarray):
+    """The sweep's out array for the inputs x, from the Cortex-M4 build under unicorn and from
+    the host build: (on_m4, on_host) as uint32 bit patterns."""
     unicorn = pytest.importorskip("unicorn")
     (tmp_path / "start.S").write_text(START)
-    (tmp_path / "sweep.c").write_text(SWEEP)
-    (tmp_path / "host.c").write_text(SWEEP + HOST_MAIN)
+    (tmp_path / "sweep.c").write_text(sweep)
+    (tmp_path / "host.c").write_text(sweep + HOST_MAIN)
     elf = tmp_path / "sweep.elf"
     subprocess.run([GCC, *M4_FLAGS, f"-I{ROOT / 'csrc'}", "-nostdlib", "-nostartfiles",
                     f"-Wl,-Ttext={FLASH:#x}", "-Wl,-e,_start", str(tmp_path / "start.S"),
@@ -107,8 +124,6 @@ def test_cortex_m4_and_host_give_the_same_bits(tmp_path):
     subprocess.run(["cc", "-O2", "-std=gnu11", "-fno-math-errno", "-ffp-contract=off",
                     f"-I{ROOT / 'csrc'}", str(tmp_path / "host.c"), "-o", str(host), "-lm"],
                    check=True)
-
-    x = arguments()
     x.tofile(tmp_path / "in.bin")
     subprocess.run([str(host), str(tmp_path / "in.bin"), str(tmp_path / "host.bin")],
                    check=True)
@@ -125,7 +140,13 @@ def test_cortex_m4_and_host_give_the_same_bits(tmp_path):
     uc.reg_write(unicorn.arm_const.UC_ARM_REG_SP, STACK_TOP)
     uc.emu_start(FLASH | 1, done)
     on_m4 = np.frombuffer(bytes(uc.mem_read(OUT_ADDR, 2 * x.nbytes)), dtype=np.uint32)
+    return on_m4, on_host
 
+
+@needs_tools
+def test_cortex_m4_and_host_give_the_same_bits(tmp_path):
+    x = arguments()
+    on_m4, on_host = run_on_m4_and_host(tmp_path, SWEEP, x)
     finite = np.isfinite(on_host.view(np.float32))
     print(f"\n{len(x)} arguments: {np.count_nonzero(on_m4[finite] != on_host[finite])} of "
           f"{np.count_nonzero(finite)} finite results differ between the Cortex-M4 and the host")
@@ -136,3 +157,26 @@ def test_cortex_m4_and_host_give_the_same_bits(tmp_path):
     # and the run did compute: sin(0.5) is not its argument
     i = int(np.nanargmin(np.abs(x - np.float32(0.5))))
     assert abs(float(on_m4[2 * i:2 * i + 1].view(np.float32)[0]) - np.sin(float(x[i]))) < 1e-7
+
+
+@needs_tools
+def test_atan2_gives_the_same_bits_on_the_cortex_m4(tmp_path):
+    # pairs (y, x): y every 9001st finite float32 of both signs, x log-spaced over
+    # [0.01, 50] (uz_min's range to the largest u_z) and cycled through the y's
+    rng = np.random.default_rng(12)
+    y_bits = np.arange(0, 0x7F7FFFFF, 9001, dtype=np.uint32)
+    y = np.concatenate([y_bits, y_bits | np.uint32(0x80000000)]).view(np.float32)
+    x = np.float32(0.01) * np.float32(5000.0) ** rng.random(len(y), dtype=np.float32)
+    pairs = np.empty(2 * len(y), dtype=np.float32)
+    pairs[0::2], pairs[1::2] = y, x.astype(np.float32)
+    on_m4, on_host = run_on_m4_and_host(tmp_path, ATAN2_SWEEP, pairs)
+    atan2_m4, atan2_host = on_m4[0::4], on_host[0::4]
+    unit_m4, unit_host = on_m4[1::4], on_host[1::4]
+    differ = np.count_nonzero(atan2_m4 != atan2_host) + np.count_nonzero(unit_m4 != unit_host)
+    print(f"\n{len(y)} (y, x) pairs: {differ} of {2 * len(y)} atan2 and atan results differ "
+          "between the Cortex-M4 and the host")
+    assert differ == 0
+    assert np.isfinite(atan2_host.view(np.float32)).all()
+    # and the run did compute: atan2 of the pairs against numpy, to a few ulp
+    want = np.arctan2(y.astype(np.float64), x.astype(np.float64))
+    assert np.max(np.abs(atan2_m4.view(np.float32) - want)) < 4e-7

@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
-"""Fit the polynomial coefficients of csrc/hgdo_fastmath.h (needs mpmath; about 30 s).
+"""Fit the polynomial coefficients of csrc/hgdo_fastmath.h (needs mpmath; about a minute).
 
 sin r = r + r^3 (S1 + S2 z + S3 z^2 + S4 z^3) and cos r = 1 - z/2 + z^2 (C1 + C2 z + C3 z^2),
 z = r^2, on 0 <= r <= R = pi/4 + 1e-4 (the rounded quotient can leave |r| a little above
 pi/4). Each is a Remez exchange for the minimax RELATIVE error; the coefficients are rounded
 to float32 one at a time, lowest power first, and the remaining ones refitted with the rounded
 ones fixed, so the rounding of S1 (the largest term) is partly absorbed by S2..S4.
+The same for atan t = t + t^3 A(t^2) on 0 <= t <= 1 (A of degree 8 in t^2).
 Prints each coefficient as a C hex-float literal and the final maximum relative error.
 """
 import mpmath as mp
@@ -58,14 +59,14 @@ def remez(target, powers, weight, fixed, lo, hi, iterations=25):
     return coeffs
 
 
-def fit(target, powers, weight, fixed):
+def fit(target, powers, weight, fixed, hi=R):
     rounded = []
     for i in range(len(powers)):
-        c = remez(target, powers[i:], weight, fixed, TINY, R)
+        c = remez(target, powers[i:], weight, fixed, TINY, hi)
         ci = to_float32(c[0])
         rounded.append(ci)
         fixed = (lambda f, ci, p: (lambda x: f(x) + ci * x ** p))(fixed, ci, powers[i])
-    grid = [TINY + (R - TINY) * k / 4000 for k in range(4001)]
+    grid = [TINY + (hi - TINY) * k / 4000 for k in range(4001)]
     worst = max(abs((fixed(x) - target(x)) * weight(x)) for x in grid)
     return rounded, worst
 
@@ -84,6 +85,12 @@ def main():
         for i, c in enumerate(coeffs, 1):
             print(f"#define HGDO_{name.upper()}_{prefix}{i}_F {hex_float32(c)}")
         print(f"/* {name}: max relative error {mp.nstr(worst, 3)} on [0, {R}] */")
+    # atan t = t + t^3 (A1 + A2 z + ... + A9 z^8), z = t^2, on 0 <= t <= 1 (hgdo_atan_unit)
+    coeffs, worst = fit(mp.atan, [2 * j + 1 for j in range(1, 10)], lambda x: 1 / mp.atan(x),
+                        lambda x: x, hi=mp.mpf(1))
+    for i, c in enumerate(coeffs, 1):
+        print(f"#define HGDO_ATAN_A{i}_F {hex_float32(c)}")
+    print(f"/* atan: max relative error {mp.nstr(worst, 3)} on [0, 1] */")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@
  * rounded (equal to the double result rounded to float32), and asserts both against the
  * figures the README states. Then the domain guard (NaN outside), and on x86-64 that the FMA
  * instruction and libm's fmaf give the same bits (the Cortex-M4's VFMA is that same IEEE-754
- * operation).
+ * operation). Then hgdo_atan_unit (atan) on every float32 with |t| <= 1 and hgdo_atan2f_in_domain
+ * (atan2, x > 0) on 2.1e8 pairs, against double-precision atan/atan2, and the libm fallback of
+ * hgdo_atan2f_positive_x outside its domain.
  *
  * The sweep is split over two threads; x86-64 hosts with FMA run it with the instruction
  * (function multiversioning), others through libm's fmaf (slower, same bits).
@@ -412,6 +414,158 @@ static void wrap_fast_path_equals_the_formula(void)
     CHECK(n.differ == 0u);
 }
 
+/* ---- atan and atan2 (hgdo_atan_unit, hgdo_atan2f_in_domain) ---- */
+
+/* The stated accuracy (README "Testing"): the measured maxima of the sweeps below, rounded up. */
+#define STATED_MAX_ULP_ATAN 0.84
+#define STATED_MAX_ULP_ATAN2 1.52
+
+#define ATAN_KERNELS(suffix, attrs)                                                            \
+    attrs static void atan_block_##suffix(const float *t, float *out)                          \
+    {                                                                                          \
+        for (int i = 0; i < BLOCK; i++) {                                                      \
+            out[i] = hgdo_atan_unit(t[i]);                                                     \
+        }                                                                                      \
+    }                                                                                          \
+    attrs static void atan2_block_##suffix(const float *y, float x, float *out)                \
+    {                                                                                          \
+        for (int i = 0; i < BLOCK; i++) {                                                      \
+            out[i] = hgdo_atan2f_in_domain(y[i], x);                                           \
+        }                                                                                      \
+    }
+
+ATAN_KERNELS(plain, )
+#if HAVE_FMA_VARIANT
+ATAN_KERNELS(fma, __attribute__((target("avx2,fma"), optimize("O3"))))
+#endif
+
+typedef struct {
+    uint32_t first_bits, last_bits, stride, chunk, n_threads;
+    float x;           /* atan2's x; 0: the atan kernel */
+    err_stats_t err;
+} atan_job_t;
+
+/* Every stride-th pattern of [first, last] (both signs), chunked over the threads. */
+static void *atan_thread(void *arg)
+{
+    atan_job_t *job = (atan_job_t *)arg;
+    void (*unit)(const float *, float *) = atan_block_plain;
+    void (*two)(const float *, float, float *) = atan2_block_plain;
+#if HAVE_FMA_VARIANT
+    if (use_fma_instruction()) {
+        unit = atan_block_fma;
+        two = atan2_block_fma;
+    }
+#endif
+    float in[BLOCK], out[BLOCK];
+    const uint64_t step = (uint64_t)job->stride * BLOCK / 2u;
+    for (uint64_t u = job->first_bits + (uint64_t)job->chunk * step; u <= job->last_bits;
+         u += (uint64_t)job->n_threads * step) {
+        for (int i = 0; i < BLOCK; i++) {
+            uint64_t v = u + (uint64_t)job->stride * (uint64_t)(i / 2);
+            in[i] = from_bits((uint32_t)(v <= job->last_bits ? v : job->last_bits) |
+                              ((uint32_t)(i & 1) << 31));
+        }
+        if (job->x > 0.0f) {
+            two(in, job->x, out);
+        } else {
+            unit(in, out);
+        }
+        for (int i = 0; i < BLOCK; i++) {
+            double want = (job->x > 0.0f) ? atan2((double)in[i], (double)job->x)
+                                          : atan((double)in[i]);
+            account(&job->err, out[i], want, in[i], 0);
+        }
+    }
+    return NULL;
+}
+
+static err_stats_t atan_sweep(float x, uint32_t first_bits, uint32_t last_bits, uint32_t stride)
+{
+    enum { N_THREADS = 2 };
+    atan_job_t jobs[N_THREADS];
+    pthread_t threads[N_THREADS];
+    err_stats_t all;
+    memset(&all, 0, sizeof all);
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        memset(&jobs[t], 0, sizeof jobs[t]);
+        jobs[t].first_bits = first_bits;
+        jobs[t].last_bits = last_bits;
+        jobs[t].stride = stride;
+        jobs[t].chunk = t;
+        jobs[t].n_threads = N_THREADS;
+        jobs[t].x = x;
+        CHECK(pthread_create(&threads[t], NULL, atan_thread, &jobs[t]) == 0);
+    }
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        CHECK(pthread_join(threads[t], NULL) == 0);
+        merge(&all, &jobs[t].err);
+    }
+    return all;
+}
+
+/* atan(t) on every float32 with |t| <= 1 (within the sweep's range), both signs. */
+static void atan_kernel_on_every_float(void)
+{
+    uint32_t last = hgdo_float_bits(1.0f);
+    if (sweep_last_bits < last) {
+        last = sweep_last_bits;
+    }
+    err_stats_t st = atan_sweep(0.0f, sweep_first_bits, last, 1u);
+    printf("atan kernel: %llu arguments (|t| <= 1), max error %.4f ulp at t = %.9g; correctly "
+           "rounded %.6f\n", (unsigned long long)st.count, st.max_ulp, (double)st.max_at,
+           (double)st.correct / (double)st.count);
+    CHECK(st.max_ulp <= STATED_MAX_ULP_ATAN);
+}
+
+/* atan2(y, x), x > 0: every 31st float32 y (every finite y up to FLT_MAX, both signs) for
+   x = 9.81 (u_z at hover), and every 4099th for 64 x spread over [0.01, 50] (uz_min's range to
+   the largest u_z) and for the binade edges of x. */
+static void atan2_positive_x(void)
+{
+    const uint32_t finite_last = 0x7f7fffffu;
+    err_stats_t all, st = atan_sweep(9.81f, 0u, finite_last, 31u);
+    printf("atan2(y, 9.81): %llu y, max error %.4f ulp at y = %.9g\n",
+           (unsigned long long)st.count, st.max_ulp, (double)st.max_at);
+    all = st;
+    float xs[72];
+    int n = 0;
+    for (int i = 0; i < 64; i++) {
+        xs[n++] = 0.01f * powf(5000.0f, (float)i / 63.0f); /* 0.01 .. 50, log-spaced */
+    }
+    const float edges[] = {1.0f, 0x1.fffffep-1f, 2.0f, 0x1.fffffep0f, 0x1p-126f, 0x1p100f,
+                           3.0e38f, 1.0e-30f};
+    for (int i = 0; i < 8; i++) {
+        xs[n++] = edges[i];
+    }
+    for (int i = 0; i < n; i++) {
+        st = atan_sweep(xs[i], 0u, finite_last, 4099u);
+        merge(&all, &st);
+    }
+    printf("atan2(y, x > 0): %llu pairs, max error %.4f ulp at y = %.9g\n",
+           (unsigned long long)all.count, all.max_ulp, (double)all.max_at);
+    CHECK(all.max_ulp <= STATED_MAX_ULP_ATAN2);
+}
+
+/* Outside its domain hgdo_atan2f_positive_x is libm's atan2f, bit for bit. */
+static void atan2_outside_the_domain_is_libm(void)
+{
+    const float xs[] = {0.0f, -0.0f, -1.0f, -9.81f, INFINITY, -INFINITY, NAN, 1.0f, 9.81f};
+    const float ys[] = {0.0f, -0.0f, 1.0f, -1.0f, INFINITY, -INFINITY, NAN, 1e-30f, 3e38f};
+    int checked = 0;
+    for (int i = 0; i < 9; i++) {
+        for (int j = 0; j < 9; j++) {
+            float x = xs[i], y = ys[j];
+            int in_domain = x > 0.0f && x < INFINITY && fabsf(y) < INFINITY;
+            float got = hgdo_atan2f_positive_x(y, x);
+            float want = in_domain ? hgdo_atan2f_in_domain(y, x) : atan2f(y, x);
+            CHECK(hgdo_float_bits(got) == hgdo_float_bits(want) || (isnan(got) && isnan(want)));
+            checked++;
+        }
+    }
+    CHECK(checked == 81);
+}
+
 /* No arguments: the whole domain. "test_fastmath FIRST LAST" (float32 bit patterns, hex)
    sweeps that range only, for development; the stated figures hold for the whole domain. */
 int main(int argc, char **argv)
@@ -427,5 +581,10 @@ int main(int argc, char **argv)
     RUN_TEST(fast_path_equals_the_general_path);
     RUN_TEST(wrap_fast_path_equals_the_formula);
     RUN_TEST(exhaustive_sweep_of_the_domain);
+    RUN_TEST(atan_kernel_on_every_float);
+    RUN_TEST(atan2_outside_the_domain_is_libm);
+    if (argc != 3) { /* the 2-D sample: whole range only */
+        RUN_TEST(atan2_positive_x);
+    }
     return check_summary();
 }

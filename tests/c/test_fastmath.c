@@ -341,6 +341,13 @@ IDENTITY_KERNELS(fma, __attribute__((target("avx2,fma"), optimize("O3"))))
 
 typedef void (*identity_block_fn)(uint32_t first, identity_count_t *n);
 
+/* The FMA-instruction kernel where one is built (x86-64 with GCC), else none. */
+#if HAVE_FMA_VARIANT
+#define FMA_KERNEL_OR_NONE(name) name##_fma
+#else
+#define FMA_KERNEL_OR_NONE(name) NULL
+#endif
+
 typedef struct {
     identity_block_fn kernel;
     uint32_t first_bits, last_bits, chunk, stride_chunks;
@@ -393,7 +400,7 @@ static void fast_path_equals_the_general_path(void)
 {
     /* k = 0 needs |x| < pi/4: every pattern up to 1.0 covers it */
     identity_count_t n = identity_sweep(fast_path_block_plain,
-                                        HAVE_FMA_VARIANT ? fast_path_block_fma : NULL,
+                                        FMA_KERNEL_OR_NONE(fast_path_block),
                                         hgdo_float_bits(1.0f));
     printf("k = 0 fast path: %llu arguments, %llu differ from the general path\n",
            (unsigned long long)n.taken, (unsigned long long)n.differ);
@@ -407,7 +414,7 @@ static void wrap_fast_path_equals_the_formula(void)
 {
     /* |x| <= 8 rad: the early return (below 3.1416 rad), its edge and the general path */
     identity_count_t n = identity_sweep(wrap_block_plain,
-                                        HAVE_FMA_VARIANT ? wrap_block_fma : NULL,
+                                        FMA_KERNEL_OR_NONE(wrap_block),
                                         hgdo_float_bits(8.0f));
     printf("hgdo_wrap_pi: %llu of %llu arguments differ from the formula\n",
            (unsigned long long)n.differ, (unsigned long long)n.taken);

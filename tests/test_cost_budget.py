@@ -33,7 +33,7 @@ pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".
 
 # The issue-12 targets (as flown), printed with the distance to go; the budget gates what is
 # reached, and a target joins the gate once met (REACHED_TARGETS: the skipped tick, 52 since
-# the third round; the mean, 529, and the full tick, 1627, are not reached).
+# the third round; the mean, 520, and the full tick, 1520, are not reached).
 TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
 REACHED_TARGETS = ("skipped_tick_insns",)
 

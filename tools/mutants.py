@@ -202,10 +202,10 @@ MUTANTS: List[Mutant] = [
     m("sincos_fast_path_drops_a_term", "the k = 0 path of hgdo_sincosf leaves out hz_lo of cos",
       "csrc/hgdo_fastmath.h", ": w_err - hz_lo;", ": w_err;",
       "fast_path_equals_the_general_path"),
-    m("atan_kernel_uncompensated", "hgdo_atan_unit without its rounding-error terms (t + t^3 A "
-      "in one fmaf: 0.90 ulp against the stated 0.84)",
-      "csrc/hgdo_fastmath.h", "    float s = fmaf(t3, a, fmaf(t3, a_lo, t3_lo * a));\n    return t + s;",
-      "    return fmaf(t3, a, t);", "atan_kernel_on_every_float"),
+    m("atan_kernel_uncompensated", "hgdo_atan_unit with its rounding-error terms zeroed (more "
+      "than the stated 0.84 ulp)",
+      "csrc/hgdo_fastmath.h", "float s = fmaf(t3, a, fmaf(t3, a_lo, t3_lo * a));",
+      "float s = fmaf(t3, a, 0.0f * fmaf(t3, a_lo, t3_lo * a));", "atan_kernel_on_every_float"),
     m("flag_bits_collide", "HGDO_FLAG_TILT_LIMIT shares its bit with UZ_FLOOR",
       HEADER, "HGDO_FLAG_TILT_LIMIT = 8,", "HGDO_FLAG_TILT_LIMIT = 4,",
       "uz_floor_raises_uz_to_exactly_uz_min"),

@@ -152,7 +152,4 @@ HGDO_INLINE void hgdo_thrust_direction(const hgdo_trig_t *t, float b[3])
     b[2] = t->cphi * t->cth;
 }
 
-/* x4 = H(eta) omega from the shared sin/cos (hgdo_euler_rates computes its own). */
-void hgdo_euler_rates_trig(const hgdo_trig_t *t, const float gyro_radps[3], float eta_dot[3]);
-
 #endif /* HGDO_INTERNAL_H */

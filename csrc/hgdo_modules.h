@@ -38,7 +38,7 @@ HGDO_INLINE int hgdo_observer_update_hgdo(hgdo_observer_t *o, const hgdo_observe
 /* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
 #define HGDO_MIN_COS_THETA 1.0e-3f
 
-/* x4 = H(eta) omega (eq:H) from the shared sin/cos, hgdo_euler_rates_trig. */
+/* x4 = H(eta) omega (eq:H) from the shared sin/cos (the inner tick, hgdo_euler_rates). */
 HGDO_INLINE void hgdo_euler_rates_inline(const hgdo_trig_t *t, const float gyro_radps[3],
                                          float eta_dot[3])
 {

@@ -8,12 +8,6 @@
  */
 #include "hgdo_modules.h"
 
-/* x4 = H(eta) omega from the shared sin/cos (the body is hgdo_euler_rates_inline). */
-void hgdo_euler_rates_trig(const hgdo_trig_t *t, const float gyro_radps[3], float eta_dot[3])
-{
-    hgdo_euler_rates_inline(t, gyro_radps, eta_dot);
-}
-
 void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float eta_dot[3])
 {
     hgdo_trig_t t;
@@ -21,7 +15,7 @@ void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float e
     hgdo_sincosf(eta_rad[1], &t.sth, &t.cth);
     t.spsi = 0.0f; /* unused by H(eta) */
     t.cpsi = 1.0f;
-    hgdo_euler_rates_trig(&t, gyro_radps, eta_dot);
+    hgdo_euler_rates_inline(&t, gyro_radps, eta_dot);
 }
 
 /* cos(theta_d) out of line: inline, its temporaries across hgdo_smc_position's atan2 calls

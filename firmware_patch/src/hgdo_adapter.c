@@ -364,6 +364,14 @@ static void update_rejected_log(hgdo_adapter_t *self)
                                  self->stab.apply_rejected;
 }
 
+/* A write the param task rejected since the last step shows in nRejPar at once (out of line:
+   rare). */
+static __attribute__((noinline)) void log_new_rejections(hgdo_adapter_t *self, uint32_t rejected)
+{
+    self->stab.rejected_at_last_step = rejected;
+    update_rejected_log(self);
+}
+
 /* Apply the set published under seq if it was read whole (out of line: it runs only on the
    first step after a parameter write). */
 static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *self,
@@ -740,8 +748,7 @@ static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *se
     }
     uint32_t rejected = self->param_side.rejected;
     if (rejected != self->stab.rejected_at_last_step) {
-        self->stab.rejected_at_last_step = rejected;
-        update_rejected_log(self);
+        log_new_rejections(self, rejected);
     }
 }
 
@@ -983,17 +990,11 @@ static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
     log_cycles(self, cycle_counter() - self->step.start);
 }
 
-/* hgdo_step_reads is not yet known (the tick is not steady position-mode flight). */
-#define READS_UNKNOWN 0xFFu
-
 /*
- * The step's out-of-line parts, on the arguments in self->step. adapter_step (the every-tick
- * path) does a steady skipped tick itself and hands every other tick to one of these:
- *  - step_general: any tick, from the start (a new parameter set, a write the param task
- *    rejected on a skipped tick, a tick that is not steady position-mode flight);
- *  - step_inner, step_outer: a steady tick that adapter_step found reads the attitude (an
- *    inner-only tick) or everything (an outer tick), with no new parameter set: what
- *    step_general does on such a tick, without deciding it again.
+ * The step's out-of-line parts, on the arguments in self->step (step_dispatch, below, picks
+ * one and tail-calls it, so that the skipped tick's path needs no frame): step_inner for a
+ * steady inner-only tick, step_outer for a steady tick that reads everything, step_any for
+ * any other.
  */
 static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
 {
@@ -1011,60 +1012,77 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     finish_step(self);
 }
 
-static __attribute__((noinline)) void step_general(hgdo_adapter_t *self)
+/* Any tick that is not a steady one: convert what the core reads (hgdo_step_reads), step,
+   write control_t and the logs. */
+static __attribute__((noinline)) void step_any(hgdo_adapter_t *self)
 {
     const adapter_step_scratch_t *k = &self->step;
-    const setpoint_t *setpoint = k->setpoint;
-    uint32_t tick = k->tick;
-    apply_published_params(self);
+    step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
+    finish_step(self);
+}
+
+/* The rest of a steady skipped tick that sees a write the param task rejected (rare). */
+static __attribute__((noinline)) void hold_with_new_rejections(hgdo_adapter_t *self,
+                                                               uint32_t rejected)
+{
+    log_new_rejections(self, rejected);
+    log_cycles(self, cycle_counter() - self->step.start);
+}
+
+/*
+ * The step after the parameter check, on the arguments in self->step. A steady position-mode
+ * tick (the last one accepted, the same setpoint modes) reads less (hgdo_step_reads): the
+ * setpoint on outer ticks only (meanwhile the accepted one stands), the state on inner ticks
+ * only; a tick that reads neither (a steady skipped tick, every other tick at the default
+ * rates) is done here. Its hold writes only the flags of what hgdo_hold_unread_tick writes,
+ * because st->out holds the rest already: a steady tick follows a tick the core accepted in
+ * position mode (steady_position is set only then; init, a parameter apply and every rejected
+ * tick clear it), so st->out.status is HGDO_OK, and st->out.motor equals ctrl.last_motor bit
+ * for bit (hgdo_step ends every accepted position-mode tick with the two equal: an inner tick
+ * commits last_motor from the bits of out->motor, any other tick copies last_motor into
+ * out->motor, as the hold itself does; and nothing writes either between steps). control_t
+ * still holds that output: the stabilizer's control_t persists between calls (the stock PID
+ * controller writes it at 500 Hz only).
+ */
+static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *self)
+{
+    adapter_step_scratch_t *k = &self->step;
     adapter_t *st = &self->stab;
-    /* A steady position-mode tick (the last one accepted, the same setpoint modes) reads less
-       (hgdo_step_reads): the setpoint on outer ticks only (meanwhile the accepted one
-       stands), the state on inner ticks only; a tick that reads neither is done here. */
-    uint32_t reads = READS_UNKNOWN;
-    if (st->steady_position && same_modes(&setpoint->mode, &st->accepted_modes)) {
-        reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, tick);
+    if (st->steady_position && same_modes(&k->setpoint->mode, &st->accepted_modes)) {
+        uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
-            /* the core's step of the tick (hgdo_step runs the same); its output equals the
-               last one, which control_t still holds: the stabilizer's control_t persists
-               between calls (the stock PID controller writes it at 500 Hz only) */
-            hgdo_hold_unread_tick(&st->ctrl, &st->out);
-            self->logs.flags = 0u; /* the held output's flags, as the core gives them */
+            st->out.event_flags = 0u; /* the hold: see above */
+            self->logs.flags = 0u;
             uint32_t rejected = self->param_side.rejected;
-            if (rejected != self->stab.rejected_at_last_step) {
-                /* a write the param task rejected shows at once (an apply, which the stab task
-                   can reject, makes the step convert whole) */
-                self->stab.rejected_at_last_step = rejected;
-                update_rejected_log(self);
+            if (rejected != st->rejected_at_last_step) {
+                hold_with_new_rejections(self, rejected);
+                return;
             }
             log_cycles(self, cycle_counter() - k->start);
             return;
         }
+        if (reads == HGDO_READS_ATTITUDE) {
+            step_inner(self);
+            return;
+        }
+        if (reads == HGDO_READS_ALL) {
+            step_outer(self);
+            return;
+        }
     }
-    if (reads == HGDO_READS_ATTITUDE) {
-        step_inner(self);
-    } else if (reads == HGDO_READS_ALL) {
-        step_outer(self);
-    } else {
-        step_converted(self, setpoint, k->sensors, k->state, tick, false);
-        finish_step(self);
-    }
+    step_any(self);
 }
 
-/*
- * Every tick. A steady skipped tick (every other tick at the default rates) is done here,
- * exactly as step_general would do it: no published set (seq == applied_seq, so
- * apply_published_params would do nothing), a steady tick whose hgdo_reads_of is
- * HGDO_READS_MODE, no rejected write to log. Its hold writes only the flags of what
- * hgdo_hold_unread_tick writes, because st->out holds the rest already: a steady tick follows
- * a tick the core accepted in position mode (steady_position is set only then; init, a
- * parameter apply and every rejected tick clear it), so st->out.status is HGDO_OK, and
- * st->out.motor equals ctrl.last_motor bit for bit (hgdo_step ends every accepted
- * position-mode tick with the two equal: an inner tick commits last_motor from the bits of
- * out->motor, any other tick copies last_motor into out->motor, as the hold itself does; and
- * nothing writes either between steps). The arguments go to self->step first: the out-of-line
- * parts take them from there, so this path keeps no argument in a register and saves none.
- */
+/* A step with a newly published parameter set (or one being written): apply it if it was
+   read whole (a rejected or torn set leaves the controller as it was), then the step. */
+static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
+{
+    apply_published_params(self);
+    step_dispatch(self);
+}
+
+/* Every tick. The arguments go to self->step first: the out-of-line parts take them from
+   there, so the skipped tick's path keeps no argument in a register and saves none. */
 static inline __attribute__((always_inline)) void
 adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
              const sensorData_t *sensors, const state_t *state,
@@ -1077,27 +1095,12 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
     k->state = state;
     k->setpoint = setpoint;
     k->tick = stabilizerStep;
-    k->start = start;
-    adapter_t *st = &self->stab;
-    if (self->published.seq == st->applied_seq && st->steady_position &&
-        same_modes(&setpoint->mode, &st->accepted_modes)) {
-        uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
-        if (reads == HGDO_READS_MODE && self->param_side.rejected == st->rejected_at_last_step) {
-            st->out.event_flags = 0u; /* the hold: see above */
-            self->logs.flags = 0u;
-            log_cycles(self, cycle_counter() - start);
-            return;
-        }
-        if (reads == HGDO_READS_ATTITUDE) {
-            step_inner(self);
-            return;
-        }
-        if (reads == HGDO_READS_ALL) {
-            step_outer(self);
-            return;
-        }
+    k->start = start; /* next to tick: one STRD */
+    if (self->published.seq != self->stab.applied_seq) {
+        step_after_publish(self);
+        return;
     }
-    step_general(self);
+    step_dispatch(self);
 }
 
 #if !defined(__ARM_ARCH_7EM__)

@@ -559,7 +559,6 @@ static void atan2_outside_the_domain_is_libm(void)
 {
     const float xs[] = {0.0f, -0.0f, -1.0f, -9.81f, INFINITY, -INFINITY, NAN, 1.0f, 9.81f};
     const float ys[] = {0.0f, -0.0f, 1.0f, -1.0f, INFINITY, -INFINITY, NAN, 1e-30f, 3e38f};
-    int checked = 0;
     for (int i = 0; i < 9; i++) {
         for (int j = 0; j < 9; j++) {
             float x = xs[i], y = ys[j];
@@ -567,10 +566,8 @@ static void atan2_outside_the_domain_is_libm(void)
             float got = hgdo_atan2f_positive_x(y, x);
             float want = in_domain ? hgdo_atan2f_in_domain(y, x) : atan2f(y, x);
             CHECK(hgdo_float_bits(got) == hgdo_float_bits(want) || (isnan(got) && isnan(want)));
-            checked++;
         }
     }
-    CHECK(checked == 81);
 }
 
 /* No arguments: the whole domain. "test_fastmath FIRST LAST" (float32 bit patterns, hex)

@@ -136,10 +136,10 @@ HGDO_INLINE void hgdo_sincosf(float x, float *sin_out, float *cos_out)
  * u_z >= uz_min > 0), in float32 arithmetic only, the same bits on the host and the target.
  * Measured against double-precision atan (tests/c/test_fastmath.c): the kernel atan(t) has a
  * maximum error of 0.837 ulp on every float32 with |t| <= 1, both signs (99.87 % correctly
- * rounded); atan2 at most 1.52 ulp on 2.1e8 (y, x) pairs (every 31st finite float32 y for
- * x = 9.81, every 4099th for 72 x across [0.01, 50] and at binade edges). The quotient's
- * rounding (0.5 ulp of y/x) is the larger part: where atan(t) falls a binade below t it is
- * 1 ulp of the result. newlib's and glibc's atan2f use the same quotient.
+ * rounded); atan2 at most 1.67 ulp over its whole domain (x > 0, finite y: a bound from every
+ * rounded quotient and its rounding interval) and 1.52 ulp measured on 2.1e8 sampled (y, x)
+ * pairs. The quotient's rounding (0.5 ulp of y/x) is the larger part: where atan(t) falls a
+ * binade below t it is 1 ulp of the result. newlib's and glibc's atan2f use the same quotient.
  *
  * Method: |y| <= x: atan(y/x); |y| > x: sign(y) pi/2 - atan(x/y), pi/2 in two parts. atan(t)
  * on |t| <= 1 is t + t^3 A(t^2), a minimax polynomial of degree 8 in t^2 for the relative

@@ -206,6 +206,10 @@ MUTANTS: List[Mutant] = [
       "than the stated 0.84 ulp)",
       "csrc/hgdo_fastmath.h", "float s = fmaf(t3, a, fmaf(t3, a_lo, t3_lo * a));",
       "float s = fmaf(t3, a, 0.0f * fmaf(t3, a_lo, t3_lo * a));", "atan_kernel_on_every_float"),
+    m("atan2_pio2_in_one_part", "the |y| > x branch of atan2 without pi/2's low part (more "
+      "than the stated whole-domain bound of 1.67 ulp)",
+      "csrc/hgdo_fastmath.h", "return pio2_hi + (pio2_lo - hgdo_atan_unit(x / y));",
+      "return pio2_hi + (0.0f * pio2_lo - hgdo_atan_unit(x / y));", "atan2_whole_domain_bound"),
     m("flag_bits_collide", "HGDO_FLAG_TILT_LIMIT shares its bit with UZ_FLOOR",
       HEADER, "HGDO_FLAG_TILT_LIMIT = 8,", "HGDO_FLAG_TILT_LIMIT = 4,",
       "uz_floor_raises_uz_to_exactly_uz_min"),

@@ -5,14 +5,16 @@
  * rounded (equal to the double result rounded to float32), and asserts both against the
  * figures the README states. Then the domain guard (NaN outside), and on x86-64 that the FMA
  * instruction and libm's fmaf give the same bits (the Cortex-M4's VFMA is that same IEEE-754
- * operation). Then hgdo_atan_unit (atan) on every float32 with |t| <= 1 and hgdo_atan2f_in_domain
- * (atan2, x > 0) on 2.1e8 pairs, against double-precision atan/atan2, and the libm fallback of
- * hgdo_atan2f_positive_x outside its domain.
+ * operation). Then hgdo_atan_unit (atan) on every float32 with |t| <= 1; a bound on
+ * hgdo_atan2f_in_domain's error over its whole domain (x > 0, finite y) from a sweep of every
+ * rounded quotient; atan2 on 2.1e8 sampled pairs, all against double-precision atan/atan2; and
+ * the libm fallback of hgdo_atan2f_positive_x outside its domain.
  *
  * The sweep is split over two threads; x86-64 hosts with FMA run it with the instruction
  * (function multiversioning), others through libm's fmaf (slower, same bits).
  */
 #define _GNU_SOURCE
+#include <float.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdint.h>
@@ -446,6 +448,20 @@ ATAN_KERNELS(plain, )
 ATAN_KERNELS(fma, __attribute__((target("avx2,fma"), optimize("O3"))))
 #endif
 
+/* atan2(y, t) with the quotient t / y exact for |y| = 1: the |y| > x branch at every t */
+#define ATAN2_OVER_UNIT_Y(suffix, attrs)                                                       \
+    attrs static void atan2_unit_y_block_##suffix(float y, const float *t, float *out)         \
+    {                                                                                          \
+        for (int i = 0; i < BLOCK; i++) {                                                      \
+            out[i] = hgdo_atan2f_in_domain(y, t[i]);                                           \
+        }                                                                                      \
+    }
+
+ATAN2_OVER_UNIT_Y(plain, )
+#if HAVE_FMA_VARIANT
+ATAN2_OVER_UNIT_Y(fma, __attribute__((target("avx2,fma"), optimize("O3"))))
+#endif
+
 typedef struct {
     uint32_t first_bits, last_bits, stride, chunk, n_threads;
     float x;           /* atan2's x; 0: the atan kernel */
@@ -554,6 +570,120 @@ static void atan2_positive_x(void)
     CHECK(all.max_ulp <= STATED_MAX_ULP_ATAN2);
 }
 
+/*
+ * A bound on atan2's error over its WHOLE domain (every finite y, every 0 < x < Inf), from a
+ * sweep over one variable. hgdo_atan2f_in_domain's result depends on (y, x) only through the
+ * branch, the sign of y and the rounded quotient q:
+ *   |y| <= x: atan_unit(q), q = fl(y/x) in [-1, 1];
+ *   |y| >  x: sign(y) pi/2_hi + (sign(y) pi/2_lo - atan_unit(q)), q = fl(x/y), 0 <= |q| < 1
+ *             (q = 1 would need x/y >= 1 - 2^-25 with x < |y|: no such floats).
+ * Rounding to nearest puts the exact quotient u in q's rounding interval [q-, q+] (the
+ * midpoints to its neighbours, ends included for ties). The exact atan2(y, x) is then atan(u)
+ * or sign(y) pi/2 - atan(u), monotonic in u, so its distance to the computed value is largest
+ * at an end of the interval. Hence, for every float q:
+ *   error <= max over the two ends of |computed(q) - exact(end)|, in ulp of the smaller end,
+ * and the maximum over every q bounds every (y, x) pair. The computed values come from the
+ * code itself: atan_unit(q), and the second branch as hgdo_atan2f_in_domain(+-1, |q|), whose
+ * quotient |q|/1 is exact. The double-precision references add < 1e-8 ulp.
+ */
+#define STATED_BOUND_ULP_ATAN2 1.67 /* the sweep's bound, 1.6667, rounded up */
+
+typedef struct {
+    uint32_t first_bits, last_bits, chunk, n_threads;
+    double bound_ulp; /* the largest interval error seen */
+    float bound_at;   /* its q */
+    uint64_t count;   /* quotients q >= 0 swept (each with both signs and both branches) */
+} atan2_bound_job_t;
+
+static void note_bound(atan2_bound_job_t *job, float got, double end_a, double end_b, float q)
+{
+    double small = (fabs(end_a) < fabs(end_b)) ? end_a : end_b;
+    double err = fmax(fabs((double)got - end_a), fabs((double)got - end_b)) * inverse_ulp_of(small);
+    if (!(err <= job->bound_ulp)) { /* NaN counts as the worst */
+        job->bound_ulp = isnan(err) ? (double)INFINITY : err;
+        job->bound_at = q;
+    }
+}
+
+static void *atan2_bound_thread(void *arg)
+{
+    atan2_bound_job_t *job = (atan2_bound_job_t *)arg;
+    void (*unit)(const float *, float *) = atan_block_plain;
+    void (*over_unit_y)(float, const float *, float *) = atan2_unit_y_block_plain;
+#if HAVE_FMA_VARIANT
+    if (use_fma_instruction()) {
+        unit = atan_block_fma;
+        over_unit_y = atan2_unit_y_block_fma;
+    }
+#endif
+    float q[BLOCK], qn[BLOCK], a1[BLOCK], a1n[BLOCK], a2[BLOCK], a2n[BLOCK];
+    const uint64_t step = BLOCK;
+    for (uint64_t u = job->first_bits + (uint64_t)job->chunk * step; u <= job->last_bits;
+         u += (uint64_t)job->n_threads * step) {
+        int n = (job->last_bits - u + 1u < BLOCK) ? (int)(job->last_bits - u + 1u) : BLOCK;
+        for (int i = 0; i < BLOCK; i++) { /* a short last block repeats its last q */
+            q[i] = from_bits((uint32_t)(u + (uint64_t)(i < n ? i : n - 1)));
+            qn[i] = -q[i];
+        }
+        unit(q, a1);
+        unit(qn, a1n);
+        over_unit_y(1.0f, q, a2);
+        over_unit_y(-1.0f, q, a2n);
+        for (int i = 0; i < n; i++) {
+            uint32_t bits = hgdo_float_bits(q[i]);
+            /* q's rounding interval [lo, hi] (q >= 0; -q's is its mirror image) */
+            double lo = (bits == 0u) ? -0x1p-150 : 0.5 * ((double)from_bits(bits - 1u) + (double)q[i]);
+            double hi = 0.5 * ((double)from_bits(bits + 1u) + (double)q[i]);
+            double at_lo = atan(lo), at_hi = atan(hi);
+            note_bound(job, a1[i], at_lo, at_hi, q[i]);    /* |y| <= x, y >= 0 */
+            note_bound(job, a1n[i], -at_lo, -at_hi, qn[i]); /* |y| <= x, y < 0 */
+            if (q[i] < 1.0f) {
+                /* |y| > x: q = x/y has y's sign; the exact u lies in [max(lo, 0), hi] */
+                double lo2 = fmax(lo, 0.0), at_lo2 = atan(lo2);
+                if (bits == 0u) { /* x/y underflowed: no (1, x > 0) pair has q = 0 */
+                    a2[i] = hgdo_atan2f_in_domain(FLT_MAX, 0x1p-149f);
+                    a2n[i] = hgdo_atan2f_in_domain(-FLT_MAX, 0x1p-149f);
+                }
+                note_bound(job, a2[i], M_PI_2 - at_lo2, M_PI_2 - at_hi, q[i]);
+                note_bound(job, a2n[i], -(M_PI_2 - at_lo2), -(M_PI_2 - at_hi), qn[i]);
+            }
+            job->count++;
+        }
+    }
+    return NULL;
+}
+
+static void atan2_whole_domain_bound(void)
+{
+    enum { N_THREADS = 2 };
+    uint32_t last = hgdo_float_bits(1.0f);
+    if (sweep_last_bits < last) {
+        last = sweep_last_bits;
+    }
+    atan2_bound_job_t jobs[N_THREADS];
+    pthread_t threads[N_THREADS];
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        jobs[t] = (atan2_bound_job_t){sweep_first_bits, last, t, N_THREADS, 0.0, 0.0f, 0u};
+        CHECK(pthread_create(&threads[t], NULL, atan2_bound_thread, &jobs[t]) == 0);
+    }
+    double bound = 0.0;
+    float at = 0.0f;
+    uint64_t count = 0u;
+    for (uint32_t t = 0; t < N_THREADS; t++) {
+        CHECK(pthread_join(threads[t], NULL) == 0);
+        if (jobs[t].bound_ulp > bound) {
+            bound = jobs[t].bound_ulp;
+            at = jobs[t].bound_at;
+        }
+        count += jobs[t].count;
+    }
+    printf("atan2 over its whole domain (x > 0, finite y): every quotient |q| <= 1 (%llu, both "
+           "signs, both branches): error at most %.4f ulp (worst interval at q = %.9g)\n",
+           (unsigned long long)count, bound, (double)at);
+    CHECK(count == (uint64_t)last - sweep_first_bits + 1u);
+    CHECK(bound <= STATED_BOUND_ULP_ATAN2);
+}
+
 /* Outside its domain hgdo_atan2f_positive_x is libm's atan2f, bit for bit. */
 static void atan2_outside_the_domain_is_libm(void)
 {
@@ -586,6 +716,7 @@ int main(int argc, char **argv)
     RUN_TEST(wrap_fast_path_equals_the_formula);
     RUN_TEST(exhaustive_sweep_of_the_domain);
     RUN_TEST(atan_kernel_on_every_float);
+    RUN_TEST(atan2_whole_domain_bound);
     RUN_TEST(atan2_outside_the_domain_is_libm);
     if (argc != 3) { /* the 2-D sample: whole range only */
         RUN_TEST(atan2_positive_x);

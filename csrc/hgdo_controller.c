@@ -776,6 +776,7 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
 {
     const hgdo_derived_t *d = &c->derived;
     if (on_grid) {
+        /* w1 in registers (its address never escapes); the rare general update gets a copy */
         float w1[3] = {0.0f, 0.0f, c->params.gravity_mps2};
         if (c->accel_count > 0) {
             /* a true division, not a multiplication by the rounded 1/n: float32(0.2) is
@@ -788,7 +789,8 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
             }
         }
         if (!hgdo_observer_update_hgdo(&c->obs1, &d->obs1, m->velocity_mps, w1)) {
-            hgdo_observer_update(&c->obs1, &d->obs1, m->velocity_mps, w1);
+            const float w1_copy[3] = {w1[0], w1[1], w1[2]};
+            hgdo_observer_update(&c->obs1, &d->obs1, m->velocity_mps, w1_copy);
         }
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
@@ -800,10 +802,13 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     const float *dhat_law;
     uint32_t flags =
         hgdo_law_estimate(c, c->obs1.dhat, c->params.dhat1_limit_mps2, clamped, &dhat_law);
-    flags |= hgdo_smc_position(c, m, sp, dhat_law, out);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->dhat1_mps2[i] = c->obs1.dhat[i];
+    }
+    flags |= hgdo_smc_position(c, m, sp, dhat_law, out);
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
         c->eta_cmd_rad[i] = out->eta_cmd_rad[i];
     }
     c->thrust_cmd_n = out->thrust_cmd_n;

@@ -55,22 +55,21 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
         flags |= HGDO_FLAG_UZ_FLOOR;
     }
     /* 2. tilt cone: |(ux, uy)| <= uz tan(tilt_max), direction kept */
-    float horizontal = sqrtf(u[0] * u[0] + u[1] * u[1]);
+    /* ux^2 + uy^2 kept for T below: the same sum, recomputed only where the cone scaled */
+    float horizontal_sq = u[0] * u[0] + u[1] * u[1];
+    float horizontal = sqrtf(horizontal_sq);
     float horizontal_max = u[2] * d->tan_tilt_max;
     if (horizontal > horizontal_max) {
         float scale = horizontal_max / horizontal;
         u[0] *= scale;
         u[1] *= scale;
+        horizontal_sq = u[0] * u[0] + u[1] * u[1];
         flags |= HGDO_FLAG_TILT_LIMIT;
     }
-    /* 3. eq:u3 with atan2: theta_d, then phi_d */
-    float spsi, cpsi;
-    hgdo_sincosf(sp->yaw_rad, &spsi, &cpsi);
-    float theta_d = hgdo_atan2f_positive_x(u[0] * cpsi + u[1] * spsi, u[2]);
-    float phi_d =
-        hgdo_atan2f_positive_x(hgdo_cos_of_atan2(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
-    /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped */
-    float thrust = p->mass_kg * sqrtf(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped; before the
+       angles, which do not need it, so that u and T are stored and free their registers
+       across the atan2 calls */
+    float thrust = p->mass_kg * sqrtf(horizontal_sq + u[2] * u[2]);
     if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {
         thrust = hgdo_clampf(thrust, p->thrust_min_n, p->thrust_max_n);
         flags |= HGDO_FLAG_THRUST_LIMIT;
@@ -79,10 +78,17 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     for (int i = 0; i < 3; i++) {
         out->u1_mps2[i] = u[i];
     }
+    out->thrust_cmd_n = thrust;
+    /* 3. eq:u3 with atan2: theta_d, then phi_d */
+    const float yaw = sp->yaw_rad;
+    float spsi, cpsi;
+    hgdo_sincosf(yaw, &spsi, &cpsi);
+    float theta_d = hgdo_atan2f_positive_x(u[0] * cpsi + u[1] * spsi, u[2]);
+    float phi_d =
+        hgdo_atan2f_positive_x(hgdo_cos_of_atan2(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
     out->eta_cmd_rad[0] = phi_d;
     out->eta_cmd_rad[1] = theta_d;
-    out->eta_cmd_rad[2] = hgdo_wrap_pi(sp->yaw_rad);
-    out->thrust_cmd_n = thrust;
+    out->eta_cmd_rad[2] = hgdo_wrap_pi(yaw);
     return flags;
 }
 

@@ -798,14 +798,14 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
         }
         c->accel_count = 0;
     }
-    float clamped[3];
-    const float *dhat_law;
-    uint32_t flags =
-        hgdo_law_estimate(c, c->obs1.dhat, c->params.dhat1_limit_mps2, clamped, &dhat_law);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->dhat1_mps2[i] = c->obs1.dhat[i];
     }
+    float clamped[3];
+    const float *dhat_law;
+    uint32_t flags =
+        hgdo_law_estimate(c, out->dhat1_mps2, c->params.dhat1_limit_mps2, clamped, &dhat_law);
     flags |= hgdo_smc_position(c, m, sp, dhat_law, out);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {

@@ -83,9 +83,23 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     const float yaw = sp->yaw_rad;
     float spsi, cpsi;
     hgdo_sincosf(yaw, &spsi, &cpsi);
-    float theta_d = hgdo_atan2f_positive_x(u[0] * cpsi + u[1] * spsi, u[2]);
-    float phi_d =
-        hgdo_atan2f_positive_x(hgdo_cos_of_atan2(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
+    /* hgdo_atan2f_positive_x twice, its test of x (0 < uz < Inf, on the pattern) made once */
+    const float uz = u[2];
+    float y_theta = u[0] * cpsi + u[1] * spsi;
+    float y_phi = u[0] * spsi - u[1] * cpsi;
+    float theta_d, phi_d;
+    if (hgdo_float_bits(uz) - 1u < 0x7f7fffffu) {
+        theta_d = hgdo_magnitude_bits(y_theta) < hgdo_magnitude_bits(INFINITY)
+                      ? hgdo_atan2f_in_domain(y_theta, uz)
+                      : atan2f(y_theta, uz);
+        y_phi = hgdo_cos_of_atan2(theta_d) * y_phi;
+        phi_d = hgdo_magnitude_bits(y_phi) < hgdo_magnitude_bits(INFINITY)
+                    ? hgdo_atan2f_in_domain(y_phi, uz)
+                    : atan2f(y_phi, uz);
+    } else {
+        theta_d = atan2f(y_theta, uz);
+        phi_d = atan2f(hgdo_cos_of_atan2(theta_d) * y_phi, uz);
+    }
     out->eta_cmd_rad[0] = phi_d;
     out->eta_cmd_rad[1] = theta_d;
     out->eta_cmd_rad[2] = hgdo_wrap_pi(yaw);

@@ -35,17 +35,24 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
     uint32_t flags = 0u;
-    float u[3];
+    float u[3], s1[3];
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         float e = sp->position_m[i] - m->position_m[i];
         float e_dot = sp->velocity_mps[i] - m->velocity_mps[i];
-        float lambda = p->lambda1[i]; /* once: the store to out may alias p for the compiler */
+        float lambda = p->lambda1[i];
+        /* eq:u: u1 = x1d'' + g - dhat1 + lam1 e1' + k1 sat(s1/mu1) + L1 s1, its first terms
+           before s (the same sums in the same order): e1' is then free for s's accumulate */
+        float u_head = sp->acceleration_mps2[i] - dhat1_mps2[i] + lambda * e_dot;
         float s = e_dot + lambda * e; /* eq:s */
-        out->s1[i] = s;
-        /* eq:u: u1 = x1d'' + g - dhat1 + lam1 e1' + k1 sat(s1/mu1) + L1 s1 */
-        u[i] = sp->acceleration_mps2[i] - dhat1_mps2[i] + lambda * e_dot +
-               p->k1[i] * hgdo_satf(s * d->inv_mu1[i]) + p->gain_l1[i] * s;
+        s1[i] = s;
+        u[i] = u_head + p->k1[i] * hgdo_satf(s * d->inv_mu1[i]) + p->gain_l1[i] * s;
+    }
+    /* stored after the loop: no store to out between the loads (out may alias them for the
+       compiler) */
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->s1[i] = s1[i];
     }
     u[2] += p->gravity_mps2;
 

@@ -19,8 +19,10 @@ void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float e
 }
 
 /* cos(theta_d) out of line: inline, its temporaries across hgdo_smc_position's atan2 calls
-   took that frame from 48 to 104 bytes and the as-flown stack past its budget (480 > 464 B).
-   The argument comes from hgdo_atan2f_positive_x: |theta| <= pi, or NaN. */
+   took that frame from 48 to 104 bytes and the as-flown stack past its budget (480 > 464 B);
+   measured again after the outer-tick trim: 6 instructions fewer per full tick for 40 B more
+   stack (frame 40 -> 80 B). The argument comes from hgdo_atan2f_in_domain or atan2f:
+   |theta| <= pi, or NaN. */
 static __attribute__((noinline)) float hgdo_cos_of_atan2(float theta)
 {
     float s, c;
@@ -90,7 +92,8 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     const float yaw = sp->yaw_rad;
     float spsi, cpsi;
     hgdo_sincosf(yaw, &spsi, &cpsi);
-    /* hgdo_atan2f_positive_x twice, its test of x (0 < uz < Inf, on the pattern) made once */
+    /* hgdo_atan2f_positive_x twice with its tests written out (keep them the same as there):
+       x's (0 < uz < Inf, on the pattern) made once for both, y's (finite) per call */
     const float uz = u[2];
     float y_theta = u[0] * cpsi + u[1] * spsi;
     float y_phi = u[0] * spsi - u[1] * cpsi;

@@ -19,8 +19,10 @@ void hgdo_euler_rates(const float eta_rad[3], const float gyro_radps[3], float e
 }
 
 /* cos(theta_d) out of line: inline, its temporaries across hgdo_smc_position's atan2 calls
-   took that frame from 48 to 104 bytes and the as-flown stack past its budget (480 > 464 B).
-   The argument comes from hgdo_atan2f_positive_x: |theta| <= pi, or NaN. */
+   took that frame from 48 to 104 bytes and the as-flown stack past its budget (480 > 464 B);
+   measured again after the outer-tick trim: 6 instructions fewer per full tick for 40 B more
+   stack (frame 40 -> 80 B). The argument comes from hgdo_atan2f_in_domain or atan2f:
+   |theta| <= pi, or NaN. */
 static __attribute__((noinline)) float hgdo_cos_of_atan2(float theta)
 {
     float s, c;
@@ -35,17 +37,24 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
     uint32_t flags = 0u;
-    float u[3];
+    float u[3], s1[3];
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         float e = sp->position_m[i] - m->position_m[i];
         float e_dot = sp->velocity_mps[i] - m->velocity_mps[i];
-        float lambda = p->lambda1[i]; /* once: the store to out may alias p for the compiler */
+        float lambda = p->lambda1[i];
+        /* eq:u: u1 = x1d'' + g - dhat1 + lam1 e1' + k1 sat(s1/mu1) + L1 s1, its first terms
+           before s (the same sums in the same order): e1' is then free for s's accumulate */
+        float u_head = sp->acceleration_mps2[i] - dhat1_mps2[i] + lambda * e_dot;
         float s = e_dot + lambda * e; /* eq:s */
-        out->s1[i] = s;
-        /* eq:u: u1 = x1d'' + g - dhat1 + lam1 e1' + k1 sat(s1/mu1) + L1 s1 */
-        u[i] = sp->acceleration_mps2[i] - dhat1_mps2[i] + lambda * e_dot +
-               p->k1[i] * hgdo_satf(s * d->inv_mu1[i]) + p->gain_l1[i] * s;
+        s1[i] = s;
+        u[i] = u_head + p->k1[i] * hgdo_satf(s * d->inv_mu1[i]) + p->gain_l1[i] * s;
+    }
+    /* stored after the loop: no store to out between the loads (out may alias them for the
+       compiler) */
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->s1[i] = s1[i];
     }
     u[2] += p->gravity_mps2;
 
@@ -55,22 +64,21 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
         flags |= HGDO_FLAG_UZ_FLOOR;
     }
     /* 2. tilt cone: |(ux, uy)| <= uz tan(tilt_max), direction kept */
-    float horizontal = sqrtf(u[0] * u[0] + u[1] * u[1]);
+    /* ux^2 + uy^2 kept for T below: the same sum, recomputed only where the cone scaled */
+    float horizontal_sq = u[0] * u[0] + u[1] * u[1];
+    float horizontal = sqrtf(horizontal_sq);
     float horizontal_max = u[2] * d->tan_tilt_max;
     if (horizontal > horizontal_max) {
         float scale = horizontal_max / horizontal;
         u[0] *= scale;
         u[1] *= scale;
+        horizontal_sq = u[0] * u[0] + u[1] * u[1];
         flags |= HGDO_FLAG_TILT_LIMIT;
     }
-    /* 3. eq:u3 with atan2: theta_d, then phi_d */
-    float spsi, cpsi;
-    hgdo_sincosf(sp->yaw_rad, &spsi, &cpsi);
-    float theta_d = hgdo_atan2f_positive_x(u[0] * cpsi + u[1] * spsi, u[2]);
-    float phi_d =
-        hgdo_atan2f_positive_x(hgdo_cos_of_atan2(theta_d) * (u[0] * spsi - u[1] * cpsi), u[2]);
-    /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped */
-    float thrust = p->mass_kg * sqrtf(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    /* 4. T = m |u| (= m uz/(c(phi_d) c(theta_d)) without the division), clamped; before the
+       angles, which do not need it, so that u and T are stored and free their registers
+       across the atan2 calls */
+    float thrust = p->mass_kg * sqrtf(horizontal_sq + u[2] * u[2]);
     if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {
         thrust = hgdo_clampf(thrust, p->thrust_min_n, p->thrust_max_n);
         flags |= HGDO_FLAG_THRUST_LIMIT;
@@ -79,10 +87,32 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     for (int i = 0; i < 3; i++) {
         out->u1_mps2[i] = u[i];
     }
+    out->thrust_cmd_n = thrust;
+    /* 3. eq:u3 with atan2: theta_d, then phi_d */
+    const float yaw = sp->yaw_rad;
+    float spsi, cpsi;
+    hgdo_sincosf(yaw, &spsi, &cpsi);
+    /* hgdo_atan2f_positive_x twice with its tests written out (keep them the same as there):
+       x's (0 < uz < Inf, on the pattern) made once for both, y's (finite) per call */
+    const float uz = u[2];
+    float y_theta = u[0] * cpsi + u[1] * spsi;
+    float y_phi = u[0] * spsi - u[1] * cpsi;
+    float theta_d, phi_d;
+    if (hgdo_float_bits(uz) - 1u < 0x7f7fffffu) {
+        theta_d = hgdo_magnitude_bits(y_theta) < hgdo_magnitude_bits(INFINITY)
+                      ? hgdo_atan2f_in_domain(y_theta, uz)
+                      : atan2f(y_theta, uz);
+        y_phi = hgdo_cos_of_atan2(theta_d) * y_phi;
+        phi_d = hgdo_magnitude_bits(y_phi) < hgdo_magnitude_bits(INFINITY)
+                    ? hgdo_atan2f_in_domain(y_phi, uz)
+                    : atan2f(y_phi, uz);
+    } else {
+        theta_d = atan2f(y_theta, uz);
+        phi_d = atan2f(hgdo_cos_of_atan2(theta_d) * y_phi, uz);
+    }
     out->eta_cmd_rad[0] = phi_d;
     out->eta_cmd_rad[1] = theta_d;
-    out->eta_cmd_rad[2] = hgdo_wrap_pi(sp->yaw_rad);
-    out->thrust_cmd_n = thrust;
+    out->eta_cmd_rad[2] = hgdo_wrap_pi(yaw);
     return flags;
 }
 

@@ -770,6 +770,39 @@ HGDO_INLINE uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float d
     return hgdo_law_clamp(dhat, limit, scratch);
 }
 
+/* hgdo_law_estimate by value, for the inner tick: the estimate the law uses into used (zero,
+   dhat, or dhat clamped), every value in locals. */
+HGDO_INLINE uint32_t hgdo_law_estimate_to(const hgdo_controller_t *c, const float dhat[3],
+                                          float limit, float used[3])
+{
+    if (c->params.observer == HGDO_OBSERVER_OFF) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            used[i] = 0.0f;
+        }
+        return 0u;
+    }
+    const uint32_t limit_bits = hgdo_magnitude_bits(limit);
+    if (!(limit > 0.0f) || (hgdo_magnitude_bits(dhat[0]) <= limit_bits &&
+                            hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
+                            hgdo_magnitude_bits(dhat[2]) <= limit_bits)) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            used[i] = dhat[i];
+        }
+        return 0u;
+    }
+    /* out of line on copies: dhat and used stay out of memory on the common path */
+    const float dhat_copy[3] = {dhat[0], dhat[1], dhat[2]};
+    float clamped[3];
+    const uint32_t flags = hgdo_law_clamp(dhat_copy, limit, clamped);
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        used[i] = clamped[i];
+    }
+    return flags;
+}
+
 /* Outer tick: HGDO1 on x2 with w1 = g - mean(b(eta) T_app/m), then SMC1. */
 static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *m,
                                 const hgdo_setpoint_t *sp, int on_grid, hgdo_output_t *out)
@@ -811,17 +844,98 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     return flags | HGDO_FLAG_OUTER_RAN;
 }
 
-/* Inner tick: x4, HGDO2 with w2 = -f2(x4_prev) - tau_app/J, reference filter, SMC2, mixer. */
-static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *m,
-                                hgdo_output_t *out)
+/*
+ * After an inner tick: 1 if its output and the states that can hide from this tick's motors
+ * (the law clamps or ignores dhat; the motor model only feeds the next tick) are finite (the
+ * sum of them is: NaN/Inf carry through), and the output is then held for a fault (motors
+ * and wrench); else 0 and nothing is held. The values are the inner tick's own locals, which
+ * it stored unchanged into out and c. Complete with fewer terms than every such value:
+ *  - the applied thrust_n and torque_nm are sums of the motor forces, each in [0, fmax] or
+ *    NaN (both mixers' clip), times finite coefficients: finite when the motors are valid;
+ *  - the observers' aux and dhat_rate are only written by the UDE and the ESO (an HGDO, or
+ *    observer OFF, leaves them as hgdo_reset or hgdo_set_params made them);
+ *  - obs1 only changes on outer ticks (attitude mode resets it to zeros), and outer ticks
+ *    are inner ticks: checked when the outer loop ran, unchanged and checked before otherwise.
+ */
+HGDO_INLINE int hgdo_commit_inner(hgdo_controller_t *c, const float motor[4], float thrust,
+                                  const float torque[3], float thrust_cmd,
+                                  const float torque_cmd[3], const float dhat2[3],
+                                  float applied_thrust, const float applied_torque[3],
+                                  float model_thrust, const float model_torque[3],
+                                  uint32_t flags)
+{
+    /* every motor in [0, 1], false for NaN, on the bit patterns: 0 <= x <= 1 holds exactly for
+       the patterns 0 .. bits(1.0f) and for -0.0 (0x80000000), which compares equal to 0 */
+    const uint32_t one = hgdo_float_bits(1.0f);
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        const uint32_t bits = hgdo_float_bits(motor[i]);
+        if (bits > one && bits != 0x80000000u) {
+            return 0;
+        }
+    }
+    float sum = thrust_cmd + applied_thrust + model_thrust;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        sum += torque_cmd[i] + dhat2[i] + applied_torque[i] + model_torque[i];
+    }
+    const int aux_used = c->params.observer > HGDO_OBSERVER_HGDO;
+    if (aux_used) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            sum += c->obs2.aux[i] + c->obs2.dhat_rate[i];
+        }
+    }
+    if (flags & HGDO_FLAG_OUTER_RAN) {
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            sum += c->obs1.dhat[i];
+        }
+        if (aux_used) {
+            HGDO_UNROLL
+            for (int i = 0; i < 3; i++) {
+                sum += c->obs1.aux[i] + c->obs1.dhat_rate[i];
+            }
+        }
+    }
+    if (!hgdo_is_finite(sum)) {
+        return 0;
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        c->last_motor[i] = motor[i];
+    }
+    c->held_thrust_n = thrust;
+    c->held_thrust_cmd_n = thrust_cmd;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        c->held_torque_nm[i] = torque[i];
+        c->held_torque_cmd_nm[i] = torque_cmd[i];
+    }
+    return 1;
+}
+
+/* Inner tick: x4, HGDO2 with w2 = -f2(x4_prev) - tau_app/J, reference filter, SMC2, mixer,
+   then hgdo_commit_inner. Every input is read into locals and every output field stored from
+   them (out's fields of the inner loop, c's states): the values stay in registers, no reload
+   through out or c, which may alias each other and m for the compiler (and small arrays, not
+   one struct: -Os scalarizes only small aggregates). outer_flags | its own flags |
+   HGDO_FLAG_INNER_RAN, or 0 when hgdo_commit_inner rejected the tick. */
+HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                     hgdo_output_t *out, uint32_t outer_flags)
 {
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
+    const float eta[3] = {m->eta_rad[0], m->eta_rad[1], m->eta_rad[2]};
+    const float gyro[3] = {m->gyro_radps[0], m->gyro_radps[1], m->gyro_radps[2]};
     hgdo_trig_t trig; /* shared by H(eta) and b(eta) */
-    hgdo_trig_of(m->eta_rad, &trig);
-    /* every result is written straight into out (no staging copies) */
-    float *eta_dot = out->eta_dot_radps;
-    hgdo_euler_rates_inline(&trig, m->gyro_radps, eta_dot);
+    hgdo_trig_of(eta, &trig);
+    float eta_dot[3];
+    hgdo_euler_rates_inline(&trig, gyro, eta_dot);
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->eta_dot_radps[i] = eta_dot[i];
+    }
 
     /* w2 over the interval that ends now: f2 at its start (x_prev), the torque applied then */
     const float *x4_prev = c->obs2.x_prev;
@@ -833,33 +947,71 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     for (int i = 0; i < 3; i++) {
         w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];
     }
-    if (!hgdo_observer_update_hgdo(&c->obs2, &d->obs2, eta_dot, w2)) {
-        hgdo_observer_update(&c->obs2, &d->obs2, eta_dot, w2);
+    float dhat[3];
+    if (!hgdo_observer_step_hgdo(&c->obs2, &d->obs2, eta_dot, w2, dhat)) {
+        /* copies: eta_dot and w2 stay out of memory on the common path */
+        const float x_copy[3] = {eta_dot[0], eta_dot[1], eta_dot[2]};
+        const float w_copy[3] = {w2[0], w2[1], w2[2]};
+        hgdo_observer_update(&c->obs2, &d->obs2, x_copy, w_copy);
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            dhat[i] = c->obs2.dhat[i];
+        }
     }
-
-    float *ref = out->eta_ref_rad, *ref_dot = out->eta_ref_dot_radps;
-    float *ref_ddot = out->eta_ref_ddot_radps2;
-    hgdo_ref_step_inline(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
-
-    float clamped[3];
-    const float *dhat_law;
-    uint32_t flags = hgdo_law_estimate(c, c->obs2.dhat, p->dhat2_limit_radps2, clamped, &dhat_law);
-    hgdo_smc_attitude_inline(c, m->eta_rad, eta_dot, ref, ref_dot, ref_ddot, dhat_law, out);
-
-    if (p->mixer == HGDO_MIXER_PLUS_PAPER) {
-        flags |= hgdo_mix_plus(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor,
-                               &out->thrust_n, out->torque_nm);
-    } else {
-        flags |= hgdo_mix_x_inline(c, c->thrust_cmd_n, out->torque_cmd_nm, out->motor,
-                                   &out->thrust_n, out->torque_nm);
-    }
-    /* the applied wrench in locals: the stores to c below may alias out for the compiler */
-    const float thrust_app = out->thrust_n;
-    const float torque_app[3] = {out->torque_nm[0], out->torque_nm[1], out->torque_nm[2]};
-    out->thrust_cmd_n = c->thrust_cmd_n;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        out->dhat2_radps2[i] = c->obs2.dhat[i];
+        out->dhat2_radps2[i] = dhat[i];
+    }
+
+    float ref[3], ref_dot[3], ref_ddot[3];
+    hgdo_ref_step_inline(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->eta_ref_rad[i] = ref[i];
+        out->eta_ref_dot_radps[i] = ref_dot[i];
+        out->eta_ref_ddot_radps2[i] = ref_ddot[i];
+    }
+
+    float dhat_law[3];
+    uint32_t flags = hgdo_law_estimate_to(c, dhat, p->dhat2_limit_radps2, dhat_law);
+    float s2[3];
+    float torque_cmd[3];
+    hgdo_smc_attitude_to(c, eta, eta_dot, ref, ref_dot, ref_ddot, dhat_law, s2, torque_cmd);
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->s2[i] = s2[i];
+        out->torque_cmd_nm[i] = torque_cmd[i];
+    }
+
+    const float thrust_cmd = c->thrust_cmd_n;
+    float motor[4], thrust_app, torque_app[3];
+    if (p->mixer == HGDO_MIXER_PLUS_PAPER) {
+        /* out of line: copies in and out, so that r stays in registers */
+        const float torque_copy[3] = {torque_cmd[0], torque_cmd[1], torque_cmd[2]};
+        float motor_copy[4], thrust_copy, wrench_copy[3];
+        flags |= hgdo_mix_plus(c, thrust_cmd, torque_copy, motor_copy, &thrust_copy,
+                               wrench_copy);
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            motor[i] = motor_copy[i];
+        }
+        thrust_app = thrust_copy;
+        HGDO_UNROLL
+        for (int i = 0; i < 3; i++) {
+            torque_app[i] = wrench_copy[i];
+        }
+    } else {
+        flags |= hgdo_mix_x_inline(c, thrust_cmd, torque_cmd, motor, &thrust_app, torque_app);
+    }
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        out->motor[i] = motor[i];
+    }
+    out->thrust_n = thrust_app;
+    out->thrust_cmd_n = thrust_cmd;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        out->torque_nm[i] = torque_app[i];
     }
 
     /* What the observers see of this interval: the applied wrench, optionally through the
@@ -879,24 +1031,39 @@ static uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     }
     const float mean = d->lag_mean, end = d->lag_end;
     const float applied_thrust = thrust_app + (model_thrust - thrust_app) * mean;
-    c->applied_thrust_n = applied_thrust;
-    c->model_thrust_n = thrust_app + (model_thrust - thrust_app) * end;
+    const float model_thrust_next = thrust_app + (model_thrust - thrust_app) * end;
+    float applied_torque[3], model_torque_next[3];
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        c->applied_torque_nm[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * mean;
-        c->model_torque_nm[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * end;
+        applied_torque[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * mean;
+        model_torque_next[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * end;
     }
     float b[3];
     hgdo_thrust_direction(&trig, b);
     /* T/m by division: T = m |u| upstream, and float32(1/m) is 4.5e-8 off for m = 0.028, a
        constant bias on g - T/m that the observer-controller integrator would accumulate */
     float accel = applied_thrust / p->mass_kg;
+    float accel_sum[3];
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        c->accel_sum_mps2[i] += b[i] * accel;
+        accel_sum[i] = c->accel_sum_mps2[i] + b[i] * accel;
+    }
+
+    c->applied_thrust_n = applied_thrust;
+    c->model_thrust_n = model_thrust_next;
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        c->applied_torque_nm[i] = applied_torque[i];
+        c->model_torque_nm[i] = model_torque_next[i];
+        c->accel_sum_mps2[i] = accel_sum[i];
     }
     c->accel_count += 1;
-    return flags | HGDO_FLAG_INNER_RAN;
+    if (!hgdo_commit_inner(c, motor, thrust_app, torque_app, thrust_cmd, torque_cmd, dhat,
+                           applied_thrust, applied_torque, model_thrust_next, model_torque_next,
+                           outer_flags)) {
+        return 0u;
+    }
+    return outer_flags | flags | HGDO_FLAG_INNER_RAN;
 }
 
 HGDO_INLINE void hgdo_set_motors(float motor[4], const float value[4])
@@ -937,112 +1104,13 @@ static int32_t hgdo_fault(hgdo_controller_t *c, hgdo_output_t *out, int32_t stat
     return status;
 }
 
-/*
- * After an inner tick: 1 if its output and the states that can hide from this tick's motors
- * (the law clamps or ignores dhat; the motor model only feeds the next tick) are finite (the
- * sum of them is: NaN/Inf carry through), and the output is then held for a fault (motors
- * and wrench); else 0 and nothing is held. Complete with fewer terms than every such value:
- *  - out->thrust_n and torque_nm are sums of the motor forces, each in [0, fmax] or NaN
- *    (both mixers' clip), times finite coefficients: finite when the motors are valid;
- *  - the observers' aux and dhat_rate are only written by the UDE and the ESO (an HGDO, or
- *    observer OFF, leaves them as hgdo_reset or hgdo_set_params made them);
- *  - obs1 only changes on outer ticks (attitude mode resets it to zeros), and outer ticks
- *    are inner ticks: checked when the outer loop ran, unchanged and checked before otherwise.
- */
-static int hgdo_commit_inner(hgdo_controller_t *c, const hgdo_output_t *out, uint32_t flags)
+/* The part of hgdo_step before the inner loop on every tick that reads all (valid inputs):
+   mode OFF, the resync after a hold, attitude mode's command or the outer loop. 1 when the
+   inner loop is due (*flags holds the outer loop's), else 0 with out complete. */
+HGDO_INLINE int hgdo_general_tick(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                  const hgdo_setpoint_t *sp, uint32_t tick, hgdo_output_t *out,
+                                  uint32_t *flags_out)
 {
-    /* everything copied, in locals first: the held copies below may alias out for the
-       compiler, and the motor check reads the same values */
-    uint32_t motor_bits[4];
-    HGDO_UNROLL
-    for (int i = 0; i < 4; i++) {
-        motor_bits[i] = hgdo_float_bits(out->motor[i]);
-    }
-    const float thrust = out->thrust_n, thrust_cmd = out->thrust_cmd_n;
-    const float torque[3] = {out->torque_nm[0], out->torque_nm[1], out->torque_nm[2]};
-    const float torque_cmd[3] = {out->torque_cmd_nm[0], out->torque_cmd_nm[1],
-                                 out->torque_cmd_nm[2]};
-    /* every motor in [0, 1], false for NaN, on the bit patterns: 0 <= x <= 1 holds exactly for
-       the patterns 0 .. bits(1.0f) and for -0.0 (0x80000000), which compares equal to 0 */
-    const uint32_t one = hgdo_float_bits(1.0f);
-    HGDO_UNROLL
-    for (int i = 0; i < 4; i++) {
-        if (motor_bits[i] > one && motor_bits[i] != 0x80000000u) {
-            return 0;
-        }
-    }
-    float sum = thrust_cmd + c->applied_thrust_n + c->model_thrust_n;
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        sum += torque_cmd[i] + c->obs2.dhat[i] + c->applied_torque_nm[i] + c->model_torque_nm[i];
-    }
-    const int aux_used = c->params.observer > HGDO_OBSERVER_HGDO;
-    if (aux_used) {
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            sum += c->obs2.aux[i] + c->obs2.dhat_rate[i];
-        }
-    }
-    if (flags & HGDO_FLAG_OUTER_RAN) {
-        HGDO_UNROLL
-        for (int i = 0; i < 3; i++) {
-            sum += c->obs1.dhat[i];
-        }
-        if (aux_used) {
-            HGDO_UNROLL
-            for (int i = 0; i < 3; i++) {
-                sum += c->obs1.aux[i] + c->obs1.dhat_rate[i];
-            }
-        }
-    }
-    if (!hgdo_is_finite(sum)) {
-        return 0;
-    }
-    HGDO_UNROLL
-    for (int i = 0; i < 4; i++) {
-        c->last_motor[i] = hgdo_float_of_bits(motor_bits[i]);
-    }
-    c->held_thrust_n = thrust;
-    c->held_thrust_cmd_n = thrust_cmd;
-    HGDO_UNROLL
-    for (int i = 0; i < 3; i++) {
-        c->held_torque_nm[i] = torque[i];
-        c->held_torque_cmd_nm[i] = torque_cmd[i];
-    }
-    return 1;
-}
-
-int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
-                  uint32_t tick, hgdo_output_t *out)
-{
-    if (out == 0) {
-        return HGDO_ERR_NULL;
-    }
-    if (c == 0 || m == 0 || sp == 0) {
-        for (int i = 0; i < 4; i++) {
-            out->motor[i] = 0.0f;
-        }
-        out->thrust_n = 0.0f;
-        out->thrust_cmd_n = 0.0f;
-        for (int i = 0; i < 3; i++) {
-            out->torque_nm[i] = 0.0f;
-            out->torque_cmd_nm[i] = 0.0f;
-        }
-        out->status = HGDO_ERR_NULL;
-        out->event_flags = HGDO_FLAG_CUT;
-        return HGDO_ERR_NULL;
-    }
-    /* Each tick checks what it reads (hgdo_step_reads): everything, or on the steady ticks of
-       position mode only the attitude measurement or nothing. A bad field that this tick does
-       not read cannot reach the motors or the state; the first tick that reads it faults. */
-    const uint32_t reads = hgdo_reads_of(c, sp->mode, tick);
-    if (reads == HGDO_READS_MODE) {
-        return hgdo_hold_unread_tick(c, out); /* neither loop due, nothing to resync */
-    }
-    if (reads == HGDO_READS_ATTITUDE ? !hgdo_attitude_inputs_valid(m)
-                                     : !hgdo_inputs_valid(m, sp)) {
-        return hgdo_fault(c, out, HGDO_ERR_INPUT);
-    }
     const uint32_t inner_phase = tick % (uint32_t)c->derived.ticks_per_inner;
     if (sp->mode == HGDO_MODE_OFF) {
         hgdo_reset(c);
@@ -1057,7 +1125,7 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         }
         out->status = HGDO_OK;
         out->event_flags = HGDO_FLAG_CUT;
-        return HGDO_OK;
+        return 0;
     }
 
     if (c->fault_ticks > 0) {
@@ -1089,15 +1157,65 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         flags |= hgdo_outer_tick(c, m, sp, outer_due, out);
     }
     if (inner_due) {
-        flags |= hgdo_inner_tick(c, m, out);
-        if (!hgdo_commit_inner(c, out, flags)) {
-            /* not seen with ranged inputs and parameters; if it happens, the state is
-               suspect: restart it, and hold the last valid output (then cut) */
-            hgdo_restart(c);
-            return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
+        *flags_out = flags;
+        return 1;
+    }
+    hgdo_set_motors(out->motor, c->last_motor);
+    c->fault_ticks = 0;
+    out->status = HGDO_OK;
+    out->event_flags = flags;
+    return 0;
+}
+
+int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
+                  uint32_t tick, hgdo_output_t *out)
+{
+    if (out == 0) {
+        return HGDO_ERR_NULL;
+    }
+    if (c == 0 || m == 0 || sp == 0) {
+        for (int i = 0; i < 4; i++) {
+            out->motor[i] = 0.0f;
+        }
+        out->thrust_n = 0.0f;
+        out->thrust_cmd_n = 0.0f;
+        for (int i = 0; i < 3; i++) {
+            out->torque_nm[i] = 0.0f;
+            out->torque_cmd_nm[i] = 0.0f;
+        }
+        out->status = HGDO_ERR_NULL;
+        out->event_flags = HGDO_FLAG_CUT;
+        return HGDO_ERR_NULL;
+    }
+    /* Each tick checks what it reads (hgdo_step_reads): everything, or on the steady ticks of
+       position mode only the attitude measurement or nothing. A bad field that this tick does
+       not read cannot reach the motors or the state; the first tick that reads it faults. */
+    const uint32_t reads = hgdo_reads_of(c, sp->mode, tick);
+    if (reads == HGDO_READS_MODE) {
+        return hgdo_hold_unread_tick(c, out); /* neither loop due, nothing to resync */
+    }
+    uint32_t flags = 0u;
+    if (reads == HGDO_READS_ATTITUDE) {
+        /* the steady inner-only tick: position mode, no fault pending, an attitude command
+           held, the inner loop due and the outer not (hgdo_reads_of); straight to the inner
+           loop, which is what the general path below does on such a tick */
+        if (!hgdo_attitude_inputs_valid(m)) {
+            return hgdo_fault(c, out, HGDO_ERR_INPUT);
         }
     } else {
-        hgdo_set_motors(out->motor, c->last_motor);
+        if (!hgdo_inputs_valid(m, sp)) {
+            return hgdo_fault(c, out, HGDO_ERR_INPUT);
+        }
+        if (!hgdo_general_tick(c, m, sp, tick, out, &flags)) {
+            return HGDO_OK; /* mode OFF, or no inner loop due: out is complete */
+        }
+    }
+    flags = hgdo_inner_tick(c, m, out, flags);
+    if (flags == 0u) {
+        /* not seen with ranged inputs and parameters; if it happens, the state is
+           suspect: restart it, and hold the last valid output (then cut) */
+        hgdo_restart(c);
+        return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
     }
     c->fault_ticks = 0;
     out->status = HGDO_OK;

@@ -15,24 +15,34 @@
 /* The common case of hgdo_observer_update: an HGDO (also computed, for the logs, when the law
    ignores it: observer OFF) with a sample before and no resync, dhat+ = a dhat + b w +
    c (x+ - x) (SPEC 3). 1 if it was this case, else 0 and o is unchanged. */
-HGDO_INLINE int hgdo_observer_update_hgdo(hgdo_observer_t *o, const hgdo_observer_coef_t *k,
-                                          const float x[3], const float w[3])
+HGDO_INLINE int hgdo_observer_step_hgdo(hgdo_observer_t *o, const hgdo_observer_coef_t *k,
+                                        const float x[3], const float w[3], float dhat[3])
 {
     if (!(k->kind <= HGDO_OBSERVER_HGDO && o->initialised == 1)) {
         return 0;
     }
-    /* x and the coefficients in locals: every store to o may alias them for the compiler */
+    /* x, w and the coefficients in locals: every store to o may alias them for the compiler */
     const float x_now[3] = {x[0], x[1], x[2]};
+    const float w_now[3] = {w[0], w[1], w[2]};
     const float a = k->a, b = k->b, c = k->c;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        o->dhat[i] = a * o->dhat[i] + b * w[i] + c * (x_now[i] - o->x_prev[i]);
+        dhat[i] = a * o->dhat[i] + b * w_now[i] + c * (x_now[i] - o->x_prev[i]);
     }
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
+        o->dhat[i] = dhat[i];
         o->x_prev[i] = x_now[i];
     }
     return 1;
+}
+
+/* hgdo_observer_step_hgdo without the copy of the new estimate. */
+HGDO_INLINE int hgdo_observer_update_hgdo(hgdo_observer_t *o, const hgdo_observer_coef_t *k,
+                                          const float x[3], const float w[3])
+{
+    float dhat[3];
+    return hgdo_observer_step_hgdo(o, k, x, w, dhat);
 }
 
 /* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
@@ -105,16 +115,17 @@ HGDO_INLINE void hgdo_ref_step_inline(hgdo_ref_filter_t *f, const hgdo_ref_coef_
     }
 }
 
-/* Attitude law (eq:s, eq:u), hgdo_smc_attitude. */
-HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const float eta_rad[3],
-                                          const float eta_dot_radps[3], const float ref_rad[3],
-                                          const float ref_dot_radps[3],
-                                          const float ref_ddot_radps2[3],
-                                          const float dhat2_radps2[3], hgdo_output_t *out)
+/* Attitude law (eq:s, eq:u) into s2 and torque (tau = J u2); every input is read before
+   either is written. */
+HGDO_INLINE void hgdo_smc_attitude_to(const hgdo_controller_t *c, const float eta_rad[3],
+                                      const float eta_dot_radps[3], const float ref_rad[3],
+                                      const float ref_dot_radps[3],
+                                      const float ref_ddot_radps2[3],
+                                      const float dhat2_radps2[3], float s2_out[3],
+                                      float torque_out[3])
 {
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
-    /* x4 in locals, the results stored at the end: in the step the inputs are fields of out */
     const float eta_dot[3] = {eta_dot_radps[0], eta_dot_radps[1], eta_dot_radps[2]};
     /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
     float f2[3];
@@ -137,6 +148,24 @@ HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const floa
                    p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
         torque[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
     }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        s2_out[i] = s2[i];
+        torque_out[i] = torque[i];
+    }
+}
+
+/* Attitude law (eq:s, eq:u), hgdo_smc_attitude: the results stored at the end (the inputs may
+   be fields of out). */
+HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const float eta_rad[3],
+                                          const float eta_dot_radps[3], const float ref_rad[3],
+                                          const float ref_dot_radps[3],
+                                          const float ref_ddot_radps2[3],
+                                          const float dhat2_radps2[3], hgdo_output_t *out)
+{
+    float s2[3], torque[3];
+    hgdo_smc_attitude_to(c, eta_rad, eta_dot_radps, ref_rad, ref_dot_radps, ref_ddot_radps2,
+                         dhat2_radps2, s2, torque);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->s2[i] = s2[i];

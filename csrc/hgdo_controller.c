@@ -782,10 +782,12 @@ HGDO_INLINE uint32_t hgdo_law_estimate_to(const hgdo_controller_t *c, const floa
         }
         return 0u;
     }
+    /* hgdo_law_estimate's test with its operands swapped (no side effects): the common case,
+       every element within the limit, decides without the float compare */
     const uint32_t limit_bits = hgdo_magnitude_bits(limit);
-    if (!(limit > 0.0f) || (hgdo_magnitude_bits(dhat[0]) <= limit_bits &&
-                            hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
-                            hgdo_magnitude_bits(dhat[2]) <= limit_bits)) {
+    if ((hgdo_magnitude_bits(dhat[0]) <= limit_bits && hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
+         hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
+        !(limit > 0.0f)) {
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
             used[i] = dhat[i];
@@ -932,6 +934,8 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
     hgdo_trig_of(eta, &trig);
     float eta_dot[3];
     hgdo_euler_rates_inline(&trig, gyro, eta_dot);
+    float b[3]; /* b(eta) now: 3 values live to the end of the tick instead of 6 */
+    hgdo_thrust_direction(&trig, b);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->eta_dot_radps[i] = eta_dot[i];
@@ -1038,8 +1042,6 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
         applied_torque[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * mean;
         model_torque_next[i] = torque_app[i] + (model_torque[i] - torque_app[i]) * end;
     }
-    float b[3];
-    hgdo_thrust_direction(&trig, b);
     /* T/m by division: T = m |u| upstream, and float32(1/m) is 4.5e-8 off for m = 0.028, a
        constant bias on g - T/m that the observer-controller integrator would accumulate */
     float accel = applied_thrust / p->mass_kg;

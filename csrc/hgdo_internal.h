@@ -135,13 +135,30 @@ typedef struct {
     float spsi, cpsi;             /**< sin, cos of psi */
 } hgdo_trig_t;
 
+/* Up to this |x| hgdo_sincosf_in_domain takes its k = 0 path: |x| 2/pi <= 0.78 * 0.6366198 <
+   0.4966 < 0.5, so fmaf(x, 2/pi, 1.5 2^23) rounds to 1.5 2^23 itself (every attitude angle in
+   normal flight is below it). */
+#define HGDO_SINCOS_K0_MAX_RAD 0.78f
+
+/* hgdo_sincosf_in_domain, its k = 0 path entered on the bit pattern of x (one integer compare
+   instead of the fmaf and its compare): that path's result for |x| <= HGDO_SINCOS_K0_MAX_RAD,
+   which is the one hgdo_sincosf_in_domain returns there; NaN takes the general call. */
+HGDO_INLINE void hgdo_sincosf_in_domain_k0_first(float x, float *sin_out, float *cos_out)
+{
+    if (hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(HGDO_SINCOS_K0_MAX_RAD)) {
+        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
+        return;
+    }
+    hgdo_sincosf_in_domain(x, sin_out, cos_out);
+}
+
 /* Called only by the inner tick, which hgdo_step reaches only after its input check limited
    every angle to |eta| <= HGDO_LIMIT_ANGLE_RAD (100 rad, inside hgdo_sincosf's domain). */
 HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
 {
-    hgdo_sincosf_in_domain(eta[0], &t->sphi, &t->cphi);
-    hgdo_sincosf_in_domain(eta[1], &t->sth, &t->cth);
-    hgdo_sincosf_in_domain(eta[2], &t->spsi, &t->cpsi);
+    hgdo_sincosf_in_domain_k0_first(eta[0], &t->sphi, &t->cphi);
+    hgdo_sincosf_in_domain_k0_first(eta[1], &t->sth, &t->cth);
+    hgdo_sincosf_in_domain_k0_first(eta[2], &t->spsi, &t->cpsi);
 }
 
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */

@@ -410,6 +410,40 @@ static void fast_path_equals_the_general_path(void)
     CHECK(n.differ == 0u);
 }
 
+/* hgdo_trig_of's entry (hgdo_sincosf_in_domain_k0_first): the k = 0 path is the one
+   hgdo_sincosf_in_domain takes up to HGDO_SINCOS_K0_MAX_RAD (the shifted sum is the shift at
+   the bound, and |x| 2/pi grows with |x|), and the entry returns its bits: on every 97th pattern
+   up to 1.0 and on every pattern near the bound, both signs, and for NaN. */
+static void k0_entry_equals_hgdo_sincosf_in_domain(void)
+{
+    const uint32_t shift_bits = hgdo_float_bits(HGDO_ROUND_SHIFT_F);
+    for (int sign = 0; sign < 2; sign++) {
+        float bound = sign ? -HGDO_SINCOS_K0_MAX_RAD : HGDO_SINCOS_K0_MAX_RAD;
+        CHECK(hgdo_float_bits(fmaf(bound, HGDO_TWO_OVER_PI_F, HGDO_ROUND_SHIFT_F)) ==
+              shift_bits);
+    }
+    const uint32_t edge = hgdo_float_bits(HGDO_SINCOS_K0_MAX_RAD);
+    uint64_t n = 0, differ = 0;
+    for (uint64_t u = 0; u <= hgdo_float_bits(1.0f); u++) {
+        if (u % 97u != 0u && (u + 100000u < edge || u > edge + 100000u)) {
+            continue;
+        }
+        for (uint32_t sign = 0; sign < 2u; sign++) {
+            float x = from_bits((uint32_t)u | (sign << 31)), s1, c1, s2, c2;
+            hgdo_sincosf_in_domain_k0_first(x, &s1, &c1);
+            hgdo_sincosf_in_domain(x, &s2, &c2);
+            n++;
+            differ += hgdo_float_bits(s1) != hgdo_float_bits(s2) ||
+                      hgdo_float_bits(c1) != hgdo_float_bits(c2);
+        }
+    }
+    float s, c;
+    hgdo_sincosf_in_domain_k0_first(NAN, &s, &c);
+    printf("k = 0 entry on the bit pattern: %llu of %llu arguments differ\n",
+           (unsigned long long)differ, (unsigned long long)n);
+    CHECK(differ == 0u && n > 20000000u && s != s && c != c);
+}
+
 static void wrap_fast_path_equals_the_formula(void)
 {
     /* |x| <= 8 rad: the early return (below 3.1416 rad), its edge and the general path */
@@ -583,6 +617,7 @@ int main(int argc, char **argv)
     RUN_TEST(public_entry_points_enforce_the_domain);
     RUN_TEST(fma_instruction_and_libm_agree);
     RUN_TEST(fast_path_equals_the_general_path);
+    RUN_TEST(k0_entry_equals_hgdo_sincosf_in_domain);
     RUN_TEST(wrap_fast_path_equals_the_formula);
     RUN_TEST(exhaustive_sweep_of_the_domain);
     RUN_TEST(atan_kernel_on_every_float);

@@ -118,3 +118,23 @@ def test_input_error_message_names_the_field_and_the_limit():
     with pytest.raises(hgdo.InputError, match=r"measurement\.position_m\[0\]: \|1\.00e\+30\| "
                                               r"> 1e4 limit"):
         ctrl.step(Measurement(position_m=(1e30, 0, 0)), HOVER, 1)
+
+
+def test_a_force_of_at_most_fmax_never_gives_a_motor_command_above_one():
+    # hgdo_commit_inner's completeness argument (csrc/hgdo_controller.c): motor = force *
+    # float32(1/fmax) with force in [0, fmax] is at most 1 for every float32 fmax the
+    # parameter check accepts, so the step only has to catch a NaN motor (through the
+    # applied thrust), not one above 1
+    from hgdo.controller.params import PARAM_RANGES
+    lo, hi, _ = PARAM_RANGES["motor_thrust_max_n"]
+    first = int(np.float32(lo).view(np.uint32))
+    last = int(np.float32(hi).view(np.uint32))
+    assert first < last  # the C check accepts float32(lo) .. float32(hi), both included
+    above = 0
+    for start in range(first, last + 1, 1 << 24):
+        fmax = np.arange(start, min(start + (1 << 24), last + 1), dtype=np.uint32).view(
+            np.float32)
+        inv = np.float32(1.0) / fmax
+        assert inv.dtype == np.float32
+        above += int(np.count_nonzero(fmax * inv > np.float32(1.0)))
+    assert above == 0

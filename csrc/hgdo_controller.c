@@ -898,7 +898,8 @@ HGDO_INLINE int hgdo_commit_inner(hgdo_controller_t *c, const float motor[4], fl
             }
         }
     }
-    if (!hgdo_is_finite(sum)) {
+    /* hgdo_is_finite(sum) on the bit patterns (hgdo_magnitude_bits: exact, no FPU compare) */
+    if (hgdo_magnitude_bits(sum) > hgdo_magnitude_bits(3.0e38f)) {
         return 0;
     }
     HGDO_UNROLL

@@ -32,6 +32,10 @@
 #define HGDO_TWO_PI_F 6.28318530717959f
 #define HGDO_INV_TWO_PI_F 0.159154943091895f
 #define HGDO_WRAP_FAST_TURNS_F 0x1.fffffep-2f /* 0.5 - 2^-25, the largest float below 0.5 */
+/* The smallest float x whose turns, x * HGDO_INV_TWO_PI_F rounded, reach HGDO_WRAP_FAST_TURNS_F
+   (3.1415925): the rounded product is monotonic in |x|, so |x| below it is exactly |turns|
+   below HGDO_WRAP_FAST_TURNS_F (tests/c/test_fastmath.c checks both sides of it) */
+#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb4p+1f
 
 HGDO_INLINE float hgdo_clampf(float x, float lo, float hi)
 {
@@ -115,13 +119,14 @@ HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
  */
 HGDO_INLINE float hgdo_wrap_pi(float x)
 {
-    float turns = x * HGDO_INV_TWO_PI_F;
     /* The common case, an angle already inside: n below is 0 for every |turns| < 0.5 - 2^-25
        (at 0.5 - 2^-25, turns + 0.5 rounds to 1), and x - 0 * 2 pi is x, so x is returned as
-       the general path returns it; compared on the bit patterns (NaN takes the general path). */
-    if (hgdo_magnitude_bits(turns) < hgdo_magnitude_bits(HGDO_WRAP_FAST_TURNS_F)) {
+       the general path returns it; decided on x's bit pattern, the same set of x as on the
+       turns' (HGDO_WRAP_FAST_MAX_RAD_F), without the product (NaN takes the general path). */
+    if (hgdo_magnitude_bits(x) < hgdo_magnitude_bits(HGDO_WRAP_FAST_MAX_RAD_F)) {
         return x;
     }
+    float turns = x * HGDO_INV_TWO_PI_F;
     int32_t n = (int32_t)(turns + ((turns >= 0.0f) ? 0.5f : -0.5f));
     return x - (float)n * HGDO_TWO_PI_F;
 }

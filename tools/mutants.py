@@ -197,7 +197,8 @@ MUTANTS: List[Mutant] = [
       "ref_filter_yaw_takes_the_short_way"),
     m("wrap_pi_early_return_at_half_a_turn", "hgdo_wrap_pi's early return also taken at "
       "|turns| = 0.5 - 2^-25, where the general formula wraps",
-      INTERNAL, "#define HGDO_WRAP_FAST_TURNS_F 0x1.fffffep-2f", "#define HGDO_WRAP_FAST_TURNS_F 0.5f",
+      INTERNAL, "#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb4p+1f",
+      "#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb6p+1f",
       "wrap_fast_path_equals_the_formula"),
     m("sincos_fast_path_drops_a_term", "the k = 0 path of hgdo_sincosf leaves out hz_lo of cos",
       "csrc/hgdo_fastmath.h", ": w_err - hz_lo;", ": w_err;",

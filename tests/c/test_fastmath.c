@@ -453,6 +453,12 @@ static void wrap_fast_path_equals_the_formula(void)
     printf("hgdo_wrap_pi: %llu of %llu arguments differ from the formula\n",
            (unsigned long long)n.differ, (unsigned long long)n.taken);
     CHECK(n.differ == 0u);
+    /* the early return's bound on x is the one on the turns: HGDO_WRAP_FAST_MAX_RAD_F's turns
+       reach HGDO_WRAP_FAST_TURNS_F, the float below stays under it */
+    const float bound = HGDO_WRAP_FAST_MAX_RAD_F;
+    const float below = from_bits(hgdo_float_bits(bound) - 1u);
+    CHECK(bound * HGDO_INV_TWO_PI_F >= HGDO_WRAP_FAST_TURNS_F);
+    CHECK(below * HGDO_INV_TWO_PI_F < HGDO_WRAP_FAST_TURNS_F);
 }
 
 /* ---- atan and atan2 (hgdo_atan_unit, hgdo_atan2f_in_domain) ---- */

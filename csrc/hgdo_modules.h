@@ -232,21 +232,23 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
 
     /* 3. collective: shift T/4 so that the lowest motor is >= 0 and the highest <= fmax */
     float collective = 0.25f * thrust_n;
-    float mix_max, mix_min;
+    float mix_max, collective_lo; /* collective_lo = -min(mix) */
     if (collective >= 0.0f) {
         /* Rounding is monotonic: of mix[0] = -rp[2] - Y and mix[2] = rp[2] - Y the larger is
            |rp[2]| - Y and the smaller -|rp[2]| - Y (mix[1], mix[3]: -+|rp[3]| + Y), so these
-           are the values the max/min of the four would pick. Only the sign of a zero may
-           differ, which changes nothing: fmax - mix_max is fmax either way, and the clamp
-           returns collective_lo only when it exceeds collective >= 0, i.e. is not 0. */
+           are the values the max/min of the four would pick; and rounding is symmetric, so
+           -min(-|rp[2]| - Y, -|rp[3]| + Y) = max(|rp[2]| + Y, |rp[3]| - Y) (the same choice
+           of the two, NaN included). Only the sign of a zero may differ, which changes
+           nothing: fmax - mix_max is fmax either way, force_lo below is only compared, and
+           the clamp returns collective_lo only when it exceeds collective >= 0, i.e. is not
+           0. */
         mix_max = hgdo_maxf(half_13 - yaw_part, half_24 + yaw_part);
-        mix_min = hgdo_minf(-half_13 - yaw_part, -half_24 + yaw_part);
+        collective_lo = hgdo_maxf(half_13 + yaw_part, half_24 - yaw_part);
     } else {
         /* a negative thrust command (only from a direct call): the exact max/min, zeros too */
         mix_max = hgdo_maxf(hgdo_maxf(mix[0], mix[1]), hgdo_maxf(mix[2], mix[3]));
-        mix_min = hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
+        collective_lo = -hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
     }
-    float collective_lo = -mix_min;
     float collective_hi = fmax - mix_max;
     if (collective < collective_lo || collective > collective_hi) {
         collective = hgdo_clampf(collective, collective_lo, collective_hi);
@@ -257,12 +259,13 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
        and the dead zone, per motor: hgdo_motor_force. With 0 <= fmin < fmax (validated) that
        is f < fmin -> 0, flagged when fmin > 0 (below 0 the clip makes it 0 first, which the
        dead zone then flags only if fmin > 0), else min(f, fmax). Rounding is monotonic, so
-       the lowest and the highest force are collective + mix_min and collective + mix_max:
+       the lowest and the highest force are collective + min(mix) and collective + mix_max:
        they say whether any motor is flagged or changed at all. */
     float force[4];
     const float inv_fmax = c->derived.inv_motor_thrust_max;
     const float fmin = c->params.motor_thrust_min_n;
-    const float force_lo = collective + mix_min, force_hi = collective + mix_max;
+    /* force_lo = collective + min(mix): x - (-y) is x + y exactly */
+    const float force_lo = collective - collective_lo, force_hi = collective + mix_max;
     if (force_lo >= fmin && force_hi <= fmax) {
         HGDO_UNROLL
         for (int i = 0; i < 4; i++) {

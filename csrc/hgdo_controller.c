@@ -580,11 +580,19 @@ uint32_t hgdo_step_reads(const hgdo_controller_t *c, int32_t mode, uint32_t tick
     return (c == 0) ? HGDO_READS_ALL : hgdo_reads_of(c, mode, tick);
 }
 
-/* Range/finiteness check of the attitude measurement (what an inner-only tick reads). */
+/* Range/finiteness check of the gyro. An inner-only tick reads the attitude measurement
+   (eta, gyro) and checks the gyro with this, eta in the inner tick (hgdo_trig_of_within, the
+   same |eta| <= HGDO_LIMIT_ANGLE_RAD), both before it writes anything. */
+HGDO_INLINE int hgdo_gyro_valid(const hgdo_measurement_t *m)
+{
+    return hgdo_vec_within_bits(m->gyro_radps, hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS));
+}
+
+/* Range/finiteness check of the attitude measurement. */
 HGDO_INLINE int hgdo_attitude_inputs_valid(const hgdo_measurement_t *m)
 {
     return hgdo_vec_within_bits(m->eta_rad, hgdo_magnitude_bits(HGDO_LIMIT_ANGLE_RAD)) &&
-           hgdo_vec_within_bits(m->gyro_radps, hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS));
+           hgdo_gyro_valid(m);
 }
 
 /* Range/finiteness check of every field; false for any NaN or Inf. Every field is compared
@@ -916,12 +924,17 @@ HGDO_INLINE int hgdo_commit_inner(hgdo_controller_t *c, const float motor[4], fl
     return 1;
 }
 
+/* hgdo_inner_tick's result for an angle beyond HGDO_LIMIT_ANGLE_RAD (or NaN); a completed
+   tick's flags have HGDO_FLAG_INNER_RAN, a rejected one is 0. */
+#define HGDO_INNER_BAD_ANGLE 1u
+
 /* Inner tick: x4, HGDO2 with w2 = -f2(x4_prev) - tau_app/J, reference filter, SMC2, mixer,
    then hgdo_commit_inner. Every input is read into locals and every output field stored from
    them (out's fields of the inner loop, c's states): the values stay in registers, no reload
    through out or c, which may alias each other and m for the compiler (and small arrays, not
    one struct: -Os scalarizes only small aggregates). outer_flags | its own flags |
-   HGDO_FLAG_INNER_RAN, or 0 when hgdo_commit_inner rejected the tick. */
+   HGDO_FLAG_INNER_RAN, 0 when hgdo_commit_inner rejected the tick, HGDO_INNER_BAD_ANGLE (and
+   nothing written) for an angle outside the input limit. */
 HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measurement_t *m,
                                      hgdo_output_t *out, uint32_t outer_flags)
 {
@@ -930,7 +943,9 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
     const float eta[3] = {m->eta_rad[0], m->eta_rad[1], m->eta_rad[2]};
     const float gyro[3] = {m->gyro_radps[0], m->gyro_radps[1], m->gyro_radps[2]};
     hgdo_trig_t trig; /* shared by H(eta) and b(eta) */
-    hgdo_trig_of(eta, &trig);
+    if (!hgdo_trig_of_within(eta, hgdo_magnitude_bits(HGDO_LIMIT_ANGLE_RAD), &trig)) {
+        return HGDO_INNER_BAD_ANGLE; /* before anything is written */
+    }
     float eta_dot[3];
     hgdo_euler_rates_inline(&trig, gyro, eta_dot);
     float b[3]; /* b(eta) now: 3 values live to the end of the tick instead of 6 */
@@ -1200,7 +1215,7 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         /* the steady inner-only tick: position mode, no fault pending, an attitude command
            held, the inner loop due and the outer not (hgdo_reads_of); straight to the inner
            loop, which is what the general path below does on such a tick */
-        if (!hgdo_attitude_inputs_valid(m)) {
+        if (!hgdo_gyro_valid(m)) { /* eta: in the inner tick, before it writes anything */
             return hgdo_fault(c, out, HGDO_ERR_INPUT);
         }
     } else {
@@ -1212,7 +1227,10 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         }
     }
     flags = hgdo_inner_tick(c, m, out, flags);
-    if (flags == 0u) {
+    if (flags < HGDO_FLAG_INNER_RAN) {
+        if (flags == HGDO_INNER_BAD_ANGLE) {
+            return hgdo_fault(c, out, HGDO_ERR_INPUT); /* only on an inner-only tick */
+        }
         /* not seen with ranged inputs and parameters; if it happens, the state is
            suspect: restart it, and hold the last valid output (then cut) */
         hgdo_restart(c);

@@ -166,6 +166,34 @@ HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
     hgdo_sincosf_in_domain_k0_first(eta[2], &t->spsi, &t->cpsi);
 }
 
+/* hgdo_sincosf_in_domain_k0_first, and *beyond |= |x| > limit (limit_bits =
+   hgdo_magnitude_bits(limit), limit >= HGDO_SINCOS_K0_MAX_RAD) or NaN, tested on the general
+   path only: the k = 0 entry's compare decides every |x| up to HGDO_SINCOS_K0_MAX_RAD. For
+   |x| beyond the limit the results are meaningless (they may lie outside hgdo_sincosf's
+   domain) and the caller must not use them. */
+HGDO_INLINE void hgdo_sincosf_k0_first_within(float x, uint32_t limit_bits, uint32_t *beyond,
+                                              float *sin_out, float *cos_out)
+{
+    if (hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(HGDO_SINCOS_K0_MAX_RAD)) {
+        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
+        return;
+    }
+    *beyond |= hgdo_magnitude_bits(x) > limit_bits;
+    hgdo_sincosf_in_domain(x, sin_out, cos_out);
+}
+
+/* hgdo_trig_of with the range check of the angles on the way: 1 if every |eta| <= limit
+   (limit_bits as above), else 0 and t must not be used. On an inner-only tick this is the
+   check of eta. */
+HGDO_INLINE int hgdo_trig_of_within(const float eta[3], uint32_t limit_bits, hgdo_trig_t *t)
+{
+    uint32_t beyond = 0u;
+    hgdo_sincosf_k0_first_within(eta[0], limit_bits, &beyond, &t->sphi, &t->cphi);
+    hgdo_sincosf_k0_first_within(eta[1], limit_bits, &beyond, &t->sth, &t->cth);
+    hgdo_sincosf_k0_first_within(eta[2], limit_bits, &beyond, &t->spsi, &t->cpsi);
+    return beyond == 0u;
+}
+
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */
 HGDO_INLINE void hgdo_thrust_direction(const hgdo_trig_t *t, float b[3])
 {

@@ -237,7 +237,12 @@ MUTANTS: List[Mutant] = [
     # ---- each tick checks what it reads (issue 12, second round) ----
     m("inner_only_tick_skips_the_gyro_check", "an inner-only tick checks eta but not the gyro",
       CTRL, "    return hgdo_vec_within_bits(m->gyro_radps, hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS));",
-      "    return 1;", "recovery_after_a_hold_does_not_kick_the_observers"),
+      "    (void)m;\n    return 1;", "recovery_after_a_hold_does_not_kick_the_observers"),
+    m("inner_only_tick_skips_the_eta_check", "an inner-only tick checks the gyro but not eta "
+      "(the check fused with sin/cos never set)",
+      INTERNAL, "    *beyond |= hgdo_magnitude_bits(x) > limit_bits;\n",
+      "    (void)limit_bits;\n    (void)beyond;\n",
+      "test_lockstep_against_c_core_on_synthetic_flight"),
     m("adapter_keeps_what_the_core_did_not_read", "the adapter keeps a converted setpoint and "
       "state the core did not read (a position setpoint of new modes off the outer grid)",
       ADAPTER, "    if (reads != HGDO_READS_ALL) {\n        return;\n    }\n    st->meas = meas;",

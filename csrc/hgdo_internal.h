@@ -32,6 +32,10 @@
 #define HGDO_TWO_PI_F 6.28318530717959f
 #define HGDO_INV_TWO_PI_F 0.159154943091895f
 #define HGDO_WRAP_FAST_TURNS_F 0x1.fffffep-2f /* 0.5 - 2^-25, the largest float below 0.5 */
+/* The smallest float x whose turns, x * HGDO_INV_TWO_PI_F rounded, reach HGDO_WRAP_FAST_TURNS_F
+   (3.1415925): the rounded product is monotonic in |x|, so |x| below it is exactly |turns|
+   below HGDO_WRAP_FAST_TURNS_F (tests/c/test_fastmath.c checks both sides of it) */
+#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb4p+1f
 
 HGDO_INLINE float hgdo_clampf(float x, float lo, float hi)
 {
@@ -115,13 +119,14 @@ HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
  */
 HGDO_INLINE float hgdo_wrap_pi(float x)
 {
-    float turns = x * HGDO_INV_TWO_PI_F;
     /* The common case, an angle already inside: n below is 0 for every |turns| < 0.5 - 2^-25
        (at 0.5 - 2^-25, turns + 0.5 rounds to 1), and x - 0 * 2 pi is x, so x is returned as
-       the general path returns it; compared on the bit patterns (NaN takes the general path). */
-    if (hgdo_magnitude_bits(turns) < hgdo_magnitude_bits(HGDO_WRAP_FAST_TURNS_F)) {
+       the general path returns it; decided on x's bit pattern, the same set of x as on the
+       turns' (HGDO_WRAP_FAST_MAX_RAD_F), without the product (NaN takes the general path). */
+    if (hgdo_magnitude_bits(x) < hgdo_magnitude_bits(HGDO_WRAP_FAST_MAX_RAD_F)) {
         return x;
     }
+    float turns = x * HGDO_INV_TWO_PI_F;
     int32_t n = (int32_t)(turns + ((turns >= 0.0f) ? 0.5f : -0.5f));
     return x - (float)n * HGDO_TWO_PI_F;
 }
@@ -135,13 +140,58 @@ typedef struct {
     float spsi, cpsi;             /**< sin, cos of psi */
 } hgdo_trig_t;
 
+/* Up to this |x| hgdo_sincosf_in_domain takes its k = 0 path: |x| 2/pi <= 0.78 * 0.6366198 <
+   0.4966 < 0.5, so fmaf(x, 2/pi, 1.5 2^23) rounds to 1.5 2^23 itself (every attitude angle in
+   normal flight is below it). */
+#define HGDO_SINCOS_K0_MAX_RAD 0.78f
+
+/* hgdo_sincosf_in_domain, its k = 0 path entered on the bit pattern of x (one integer compare
+   instead of the fmaf and its compare): that path's result for |x| <= HGDO_SINCOS_K0_MAX_RAD,
+   which is the one hgdo_sincosf_in_domain returns there; NaN takes the general call. */
+HGDO_INLINE void hgdo_sincosf_in_domain_k0_first(float x, float *sin_out, float *cos_out)
+{
+    if (hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(HGDO_SINCOS_K0_MAX_RAD)) {
+        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
+        return;
+    }
+    hgdo_sincosf_in_domain(x, sin_out, cos_out);
+}
+
 /* Called only by the inner tick, which hgdo_step reaches only after its input check limited
    every angle to |eta| <= HGDO_LIMIT_ANGLE_RAD (100 rad, inside hgdo_sincosf's domain). */
 HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
 {
-    hgdo_sincosf_in_domain(eta[0], &t->sphi, &t->cphi);
-    hgdo_sincosf_in_domain(eta[1], &t->sth, &t->cth);
-    hgdo_sincosf_in_domain(eta[2], &t->spsi, &t->cpsi);
+    hgdo_sincosf_in_domain_k0_first(eta[0], &t->sphi, &t->cphi);
+    hgdo_sincosf_in_domain_k0_first(eta[1], &t->sth, &t->cth);
+    hgdo_sincosf_in_domain_k0_first(eta[2], &t->spsi, &t->cpsi);
+}
+
+/* hgdo_sincosf_in_domain_k0_first, and *beyond |= |x| > limit (limit_bits =
+   hgdo_magnitude_bits(limit), limit >= HGDO_SINCOS_K0_MAX_RAD) or NaN, tested on the general
+   path only: the k = 0 entry's compare decides every |x| up to HGDO_SINCOS_K0_MAX_RAD. For
+   |x| beyond the limit the results are meaningless (they may lie outside hgdo_sincosf's
+   domain) and the caller must not use them. */
+HGDO_INLINE void hgdo_sincosf_k0_first_within(float x, uint32_t limit_bits, uint32_t *beyond,
+                                              float *sin_out, float *cos_out)
+{
+    if (hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(HGDO_SINCOS_K0_MAX_RAD)) {
+        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
+        return;
+    }
+    *beyond |= hgdo_magnitude_bits(x) > limit_bits;
+    hgdo_sincosf_in_domain(x, sin_out, cos_out);
+}
+
+/* hgdo_trig_of with the range check of the angles on the way: 1 if every |eta| <= limit
+   (limit_bits as above), else 0 and t must not be used. On an inner-only tick this is the
+   check of eta. */
+HGDO_INLINE int hgdo_trig_of_within(const float eta[3], uint32_t limit_bits, hgdo_trig_t *t)
+{
+    uint32_t beyond = 0u;
+    hgdo_sincosf_k0_first_within(eta[0], limit_bits, &beyond, &t->sphi, &t->cphi);
+    hgdo_sincosf_k0_first_within(eta[1], limit_bits, &beyond, &t->sth, &t->cth);
+    hgdo_sincosf_k0_first_within(eta[2], limit_bits, &beyond, &t->spsi, &t->cpsi);
+    return beyond == 0u;
 }
 
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */

@@ -15,24 +15,34 @@
 /* The common case of hgdo_observer_update: an HGDO (also computed, for the logs, when the law
    ignores it: observer OFF) with a sample before and no resync, dhat+ = a dhat + b w +
    c (x+ - x) (SPEC 3). 1 if it was this case, else 0 and o is unchanged. */
-HGDO_INLINE int hgdo_observer_update_hgdo(hgdo_observer_t *o, const hgdo_observer_coef_t *k,
-                                          const float x[3], const float w[3])
+HGDO_INLINE int hgdo_observer_step_hgdo(hgdo_observer_t *o, const hgdo_observer_coef_t *k,
+                                        const float x[3], const float w[3], float dhat[3])
 {
     if (!(k->kind <= HGDO_OBSERVER_HGDO && o->initialised == 1)) {
         return 0;
     }
-    /* x and the coefficients in locals: every store to o may alias them for the compiler */
+    /* x, w and the coefficients in locals: every store to o may alias them for the compiler */
     const float x_now[3] = {x[0], x[1], x[2]};
+    const float w_now[3] = {w[0], w[1], w[2]};
     const float a = k->a, b = k->b, c = k->c;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
-        o->dhat[i] = a * o->dhat[i] + b * w[i] + c * (x_now[i] - o->x_prev[i]);
+        dhat[i] = a * o->dhat[i] + b * w_now[i] + c * (x_now[i] - o->x_prev[i]);
     }
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
+        o->dhat[i] = dhat[i];
         o->x_prev[i] = x_now[i];
     }
     return 1;
+}
+
+/* hgdo_observer_step_hgdo without the copy of the new estimate. */
+HGDO_INLINE int hgdo_observer_update_hgdo(hgdo_observer_t *o, const hgdo_observer_coef_t *k,
+                                          const float x[3], const float w[3])
+{
+    float dhat[3];
+    return hgdo_observer_step_hgdo(o, k, x, w, dhat);
 }
 
 /* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
@@ -105,16 +115,17 @@ HGDO_INLINE void hgdo_ref_step_inline(hgdo_ref_filter_t *f, const hgdo_ref_coef_
     }
 }
 
-/* Attitude law (eq:s, eq:u), hgdo_smc_attitude. */
-HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const float eta_rad[3],
-                                          const float eta_dot_radps[3], const float ref_rad[3],
-                                          const float ref_dot_radps[3],
-                                          const float ref_ddot_radps2[3],
-                                          const float dhat2_radps2[3], hgdo_output_t *out)
+/* Attitude law (eq:s, eq:u) into s2 and torque (tau = J u2); every input is read before
+   either is written. */
+HGDO_INLINE void hgdo_smc_attitude_to(const hgdo_controller_t *c, const float eta_rad[3],
+                                      const float eta_dot_radps[3], const float ref_rad[3],
+                                      const float ref_dot_radps[3],
+                                      const float ref_ddot_radps2[3],
+                                      const float dhat2_radps2[3], float s2_out[3],
+                                      float torque_out[3])
 {
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
-    /* x4 in locals, the results stored at the end: in the step the inputs are fields of out */
     const float eta_dot[3] = {eta_dot_radps[0], eta_dot_radps[1], eta_dot_radps[2]};
     /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
     float f2[3];
@@ -137,6 +148,24 @@ HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const floa
                    p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
         torque[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
     }
+    HGDO_UNROLL
+    for (int i = 0; i < 3; i++) {
+        s2_out[i] = s2[i];
+        torque_out[i] = torque[i];
+    }
+}
+
+/* Attitude law (eq:s, eq:u), hgdo_smc_attitude: the results stored at the end (the inputs may
+   be fields of out). */
+HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const float eta_rad[3],
+                                          const float eta_dot_radps[3], const float ref_rad[3],
+                                          const float ref_dot_radps[3],
+                                          const float ref_ddot_radps2[3],
+                                          const float dhat2_radps2[3], hgdo_output_t *out)
+{
+    float s2[3], torque[3];
+    hgdo_smc_attitude_to(c, eta_rad, eta_dot_radps, ref_rad, ref_dot_radps, ref_ddot_radps2,
+                         dhat2_radps2, s2, torque);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->s2[i] = s2[i];
@@ -203,21 +232,23 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
 
     /* 3. collective: shift T/4 so that the lowest motor is >= 0 and the highest <= fmax */
     float collective = 0.25f * thrust_n;
-    float mix_max, mix_min;
+    float mix_max, collective_lo; /* collective_lo = -min(mix) */
     if (collective >= 0.0f) {
         /* Rounding is monotonic: of mix[0] = -rp[2] - Y and mix[2] = rp[2] - Y the larger is
            |rp[2]| - Y and the smaller -|rp[2]| - Y (mix[1], mix[3]: -+|rp[3]| + Y), so these
-           are the values the max/min of the four would pick. Only the sign of a zero may
-           differ, which changes nothing: fmax - mix_max is fmax either way, and the clamp
-           returns collective_lo only when it exceeds collective >= 0, i.e. is not 0. */
+           are the values the max/min of the four would pick; and rounding is symmetric, so
+           -min(-|rp[2]| - Y, -|rp[3]| + Y) = max(|rp[2]| + Y, |rp[3]| - Y) (the same choice
+           of the two, NaN included). Only the sign of a zero may differ, which changes
+           nothing: fmax - mix_max is fmax either way, force_lo below is only compared, and
+           the clamp returns collective_lo only when it exceeds collective >= 0, i.e. is not
+           0. */
         mix_max = hgdo_maxf(half_13 - yaw_part, half_24 + yaw_part);
-        mix_min = hgdo_minf(-half_13 - yaw_part, -half_24 + yaw_part);
+        collective_lo = hgdo_maxf(half_13 + yaw_part, half_24 - yaw_part);
     } else {
         /* a negative thrust command (only from a direct call): the exact max/min, zeros too */
         mix_max = hgdo_maxf(hgdo_maxf(mix[0], mix[1]), hgdo_maxf(mix[2], mix[3]));
-        mix_min = hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
+        collective_lo = -hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
     }
-    float collective_lo = -mix_min;
     float collective_hi = fmax - mix_max;
     if (collective < collective_lo || collective > collective_hi) {
         collective = hgdo_clampf(collective, collective_lo, collective_hi);
@@ -228,12 +259,13 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
        and the dead zone, per motor: hgdo_motor_force. With 0 <= fmin < fmax (validated) that
        is f < fmin -> 0, flagged when fmin > 0 (below 0 the clip makes it 0 first, which the
        dead zone then flags only if fmin > 0), else min(f, fmax). Rounding is monotonic, so
-       the lowest and the highest force are collective + mix_min and collective + mix_max:
+       the lowest and the highest force are collective + min(mix) and collective + mix_max:
        they say whether any motor is flagged or changed at all. */
     float force[4];
     const float inv_fmax = c->derived.inv_motor_thrust_max;
     const float fmin = c->params.motor_thrust_min_n;
-    const float force_lo = collective + mix_min, force_hi = collective + mix_max;
+    /* force_lo = collective + min(mix): x - (-y) is x + y exactly */
+    const float force_lo = collective - collective_lo, force_hi = collective + mix_max;
     if (force_lo >= fmin && force_hi <= fmax) {
         HGDO_UNROLL
         for (int i = 0; i < 4; i++) {

@@ -197,11 +197,16 @@ MUTANTS: List[Mutant] = [
       "ref_filter_yaw_takes_the_short_way"),
     m("wrap_pi_early_return_at_half_a_turn", "hgdo_wrap_pi's early return also taken at "
       "|turns| = 0.5 - 2^-25, where the general formula wraps",
-      INTERNAL, "#define HGDO_WRAP_FAST_TURNS_F 0x1.fffffep-2f", "#define HGDO_WRAP_FAST_TURNS_F 0.5f",
+      INTERNAL, "#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb4p+1f",
+      "#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb6p+1f",
       "wrap_fast_path_equals_the_formula"),
     m("sincos_fast_path_drops_a_term", "the k = 0 path of hgdo_sincosf leaves out hz_lo of cos",
       "csrc/hgdo_fastmath.h", ": w_err - hz_lo;", ": w_err;",
       "fast_path_equals_the_general_path"),
+    m("sincos_k0_entry_bound_too_high", "hgdo_trig_of's k = 0 entry on the bit pattern also "
+      "taken for 0.78 < |x| <= 0.8, where hgdo_sincosf_in_domain reduces (k = 1 above pi/4)",
+      INTERNAL, "#define HGDO_SINCOS_K0_MAX_RAD 0.78f", "#define HGDO_SINCOS_K0_MAX_RAD 0.8f",
+      "k0_entry_equals_hgdo_sincosf_in_domain"),
     m("atan_kernel_uncompensated", "hgdo_atan_unit with its rounding-error terms zeroed (more "
       "than the stated 0.84 ulp)",
       "csrc/hgdo_fastmath.h", "float s = fmaf(t3, a, fmaf(t3, a_lo, t3_lo * a));",
@@ -235,8 +240,13 @@ MUTANTS: List[Mutant] = [
       "test_firmware_input_limit_rejects_above_and_accepts_below"),
     # ---- each tick checks what it reads (issue 12, second round) ----
     m("inner_only_tick_skips_the_gyro_check", "an inner-only tick checks eta but not the gyro",
-      CTRL, "           hgdo_vec_within_bits(m->gyro_radps, hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS));",
-      "           1;", "recovery_after_a_hold_does_not_kick_the_observers"),
+      CTRL, "    return hgdo_vec_within_bits(m->gyro_radps, hgdo_magnitude_bits(HGDO_LIMIT_RATE_RADPS));",
+      "    (void)m;\n    return 1;", "recovery_after_a_hold_does_not_kick_the_observers"),
+    m("inner_only_tick_skips_the_eta_check", "an inner-only tick checks the gyro but not eta "
+      "(the check fused with sin/cos never set)",
+      INTERNAL, "    *beyond |= hgdo_magnitude_bits(x) > limit_bits;\n",
+      "    (void)limit_bits;\n    (void)beyond;\n",
+      "test_lockstep_against_c_core_on_synthetic_flight"),
     m("adapter_keeps_what_the_core_did_not_read", "the adapter keeps a converted setpoint and "
       "state the core did not read (a position setpoint of new modes off the outer grid)",
       ADAPTER, "    if (reads != HGDO_READS_ALL) {\n        return;\n    }\n    st->meas = meas;",

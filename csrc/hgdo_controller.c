@@ -864,15 +864,11 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
  * (the law clamps or ignores dhat; the motor model only feeds the next tick) are finite (the
  * sum of them is: NaN/Inf carry through), and the output is then held for a fault (motors
  * and wrench); else 0 and nothing is held. The values are the inner tick's own locals, which
- * it stored unchanged into out and c. Complete with fewer terms than every such value:
- *  - every motor is in [0, 1] or NaN by construction: each force is in [0, fmax] or NaN
- *    (both mixers' clip; the X mixer's unclipped forces lie between its force_lo >= fmin >= 0
- *    and force_hi <= fmax), and motor = force * float32(1/fmax), at most
- *    fmax * float32(1/fmax) < 1 + 2^-24, which rounds to 1 (every fmax of the range:
- *    tests/test_core_safety.py); -0 is possible and fine (it compares equal to 0);
- *  - a NaN motor force makes the applied thrust_n (the sum of the forces) NaN, and with it
- *    applied_thrust = thrust_n + (model - thrust_n) lag_mean, which is summed (NaN times the
- *    weight 0 is NaN too);
+ * it stored unchanged into out and c. The motors are checked for [0, 1] on their own: the
+ * mixers already give [0, 1] or NaN (each force is in [0, fmax] or NaN, and
+ * fmax * float32(1/fmax) rounds to at most 1 for every fmax of the range:
+ * tests/test_core_safety.py), but the check is the last line before the motors and does not
+ * lean on the mixers' code staying so. The rest is complete with fewer terms than every value:
  *  - the applied thrust_n and torque_nm are sums of the motor forces, each in [0, fmax] or
  *    NaN, times finite coefficients: finite when the motors are valid;
  *  - the observers' aux and dhat_rate are only written by the UDE and the ESO (an HGDO, or
@@ -887,6 +883,16 @@ HGDO_INLINE int hgdo_commit_inner(hgdo_controller_t *c, const float motor[4], fl
                                   float model_thrust, const float model_torque[3],
                                   uint32_t flags)
 {
+    /* every motor in [0, 1], false for NaN, on the bit patterns: 0 <= x <= 1 holds exactly for
+       the patterns 0 .. bits(1.0f) and for -0.0 (0x80000000), which compares equal to 0 */
+    const uint32_t one = hgdo_float_bits(1.0f);
+    HGDO_UNROLL
+    for (int i = 0; i < 4; i++) {
+        const uint32_t bits = hgdo_float_bits(motor[i]);
+        if (bits > one && bits != 0x80000000u) {
+            return 0;
+        }
+    }
     float sum = thrust_cmd + applied_thrust + model_thrust;
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {

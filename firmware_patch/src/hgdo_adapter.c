@@ -138,13 +138,17 @@ typedef struct {
 #define CYCLE_WINDOW_CALLS 1000u /* cycMean: 1 s of 1 kHz steps */
 #define CYCLE_WINDOW_CALL (1ull << 42) /* one call in the window word (log_cycles) */
 
-/* d1*, d2*, s1*, s2* are logged straight from the core's output (stab.out), not copied. */
+/* d1*, d2*, s1*, s2* are logged straight from the core's output (stab.out), not copied; so
+   are status, flags and spKind, as the low byte(s) of the int32 fields they are narrowed from
+   (stab.out.status, stab.out.event_flags, stab.setpoint_kind: the targets are little-endian,
+   checked below): every step that writes those fields is logged, so the narrowed copies the
+   adapter kept equalled those bytes after every step. */
+#if !defined(__BYTE_ORDER__) || __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "the status, flags and spKind logs read the low bytes of int32 fields: little-endian only"
+#endif
 typedef struct {
     float thrust, torque[3];
     float cycles_mean;
-    int8_t status;
-    uint8_t setpoint_kind;
-    uint16_t flags;
     uint32_t bad_input_ticks, rejected_params, unsupported_ticks;
     uint32_t cycles_last, cycles_max;
 } adapter_logs_t;
@@ -740,9 +744,6 @@ static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *
 static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self)
 {
     const hgdo_output_t *o = &self->stab.out;
-    self->logs.status = (int8_t)o->status;
-    self->logs.flags = (uint16_t)o->event_flags;
-    self->logs.setpoint_kind = (uint8_t)self->stab.setpoint_kind;
     if (o->status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
@@ -1051,8 +1052,7 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
     if (st->steady_position && same_modes(&k->setpoint->mode, &st->accepted_modes)) {
         uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
-            st->out.event_flags = 0u; /* the hold: see above */
-            self->logs.flags = 0u;
+            st->out.event_flags = 0u; /* the hold: see above (and the flags log) */
             uint32_t rejected = self->param_side.rejected;
             if (rejected != st->rejected_at_last_step) {
                 hold_with_new_rejections(self, rejected);
@@ -1179,7 +1179,8 @@ uint32_t hgdo_adapter_nonfinite_count_of(const hgdo_adapter_t *self)
     bad += count_nonfinite(&self->param_side.tunables.eps1,
                            (sizeof(adapter_tunables_t) - offsetof(adapter_tunables_t, eps1)) /
                                sizeof(float));
-    bad += count_nonfinite(&self->logs.thrust, offsetof(adapter_logs_t, status) / sizeof(float));
+    bad += count_nonfinite(&self->logs.thrust,
+                           offsetof(adapter_logs_t, bad_input_ticks) / sizeof(float));
     return bad;
 }
 
@@ -1358,9 +1359,9 @@ LOG_ADD(LOG_FLOAT, thrust, &firmware_adapter.logs.thrust)
 LOG_ADD(LOG_FLOAT, tqx, &firmware_adapter.logs.torque[0])
 LOG_ADD(LOG_FLOAT, tqy, &firmware_adapter.logs.torque[1])
 LOG_ADD(LOG_FLOAT, tqz, &firmware_adapter.logs.torque[2])
-LOG_ADD(LOG_INT8, status, &firmware_adapter.logs.status)
-LOG_ADD(LOG_UINT8, spKind, &firmware_adapter.logs.setpoint_kind)
-LOG_ADD(LOG_UINT16, flags, &firmware_adapter.logs.flags)
+LOG_ADD(LOG_INT8, status, &firmware_adapter.stab.out.status)
+LOG_ADD(LOG_UINT8, spKind, &firmware_adapter.stab.setpoint_kind)
+LOG_ADD(LOG_UINT16, flags, &firmware_adapter.stab.out.event_flags)
 LOG_ADD(LOG_UINT32, nBadIn, &firmware_adapter.logs.bad_input_ticks)
 LOG_ADD(LOG_UINT32, nRejPar, &firmware_adapter.logs.rejected_params)
 LOG_ADD(LOG_UINT32, nUnsup, &firmware_adapter.logs.unsupported_ticks)

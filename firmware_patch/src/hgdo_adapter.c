@@ -496,7 +496,7 @@ attitude_from_firmware(const state_t *state, const sensorData_t *sensors, hgdo_m
 }
 
 /* The whole measurement; false as attitude_from_firmware. */
-static bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
+static inline __attribute__((always_inline)) bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
                                       hgdo_measurement_t *m)
 {
     m->position_m[0] = state->position.x;
@@ -509,11 +509,13 @@ static bool measurement_from_firmware(const state_t *state, const sensorData_t *
 }
 
 /* Candidate yaw target from the setpoint: absolute, integrated rate, the full-state
-   quaternion's yaw, or held. Adapter state changes only after the core accepted the tick. */
-static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
-                       const hgdo_measurement_t *m, uint32_t tick, float *yaw)
+   quaternion's yaw, or held. Adapter state changes only after the core accepted the tick.
+   valid: self->stab.yaw_target_valid (a steady tick passes the constant true it holds then). */
+static inline __attribute__((always_inline)) bool
+yaw_target_from(const hgdo_adapter_t *self, const setpoint_t *s, const hgdo_measurement_t *m,
+                uint32_t tick, bool valid, float *yaw)
 {
-    float target = self->stab.yaw_target_valid ? self->stab.yaw_target_rad : m->eta_rad[2];
+    float target = valid ? self->stab.yaw_target_rad : m->eta_rad[2];
     if (s->mode.quat == modeAbs) {
         float eta[3];
         euler_from_quaternion(&s->attitudeQuaternion, eta); /* validated by the caller */
@@ -527,7 +529,7 @@ static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
         /* over the ticks since the target was set: the setpoint is converted on the ticks
            that read it (every outer tick in steady flight), at most one outer period counts
            (a fault's gap is not made up), so at most 0.63 rad: one wrap keeps [-pi, pi] */
-        uint32_t elapsed = self->stab.yaw_target_valid ? tick - self->stab.yaw_target_tick : 1u;
+        uint32_t elapsed = valid ? tick - self->stab.yaw_target_tick : 1u;
         uint32_t period = (uint32_t)self->stab.ctrl.derived.ticks_per_outer;
         elapsed = (elapsed < period) ? elapsed : period;
         float dt_s = (float)elapsed / (float)self->stab.params.tick_rate_hz;
@@ -655,7 +657,7 @@ static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint
         return kind;
     }
     if (!input_ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-        !yaw_target(self, s, m, tick, yaw)) {
+        !yaw_target_from(self, s, m, tick, self->stab.yaw_target_valid, yaw)) {
         memset(sp, 0, sizeof *sp);
         sp->mode = CORE_MODE_BAD_INPUT;
         *yaw = 0.0f;
@@ -1006,10 +1008,39 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
     finish_step(self);
 }
 
+/* A steady outer tick: the setpoint's modes are those of the last tick, which the core
+   accepted in position mode (step_dispatch), so classify() gives HGDO_SP_POSITION again (it
+   reads only the modes on its way to that kind), setpoint_kind already holds it, the yaw
+   target is valid (set by that tick), accepted_modes already holds these modes and the tick
+   reads everything (hgdo_reads_of). Input the adapter rejects takes step_converted's path,
+   which converts all again and hands it to the core's fault path, as before. */
 static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
 {
     const adapter_step_scratch_t *k = &self->step;
-    step_converted(self, k->setpoint, k->sensors, k->state, k->tick, true);
+    adapter_t *st = &self->stab;
+    const setpoint_t *s = k->setpoint;
+    uint32_t tick = k->tick;
+    hgdo_measurement_t meas;
+    hgdo_setpoint_t sp;
+    float yaw;
+    if (!measurement_from_firmware(k->state, k->sensors, &meas) ||
+        (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
+        !yaw_target_from(self, s, &meas, tick, true, &yaw)) {
+        step_converted(self, s, k->sensors, k->state, tick, true);
+        finish_step(self);
+        return;
+    }
+    position_setpoint(s, &meas, &sp);
+    sp.yaw_rad = yaw;
+    hgdo_step(&st->ctrl, &meas, &sp, tick, &st->out);
+    if (st->out.status != HGDO_OK) {
+        st->steady_position = false;
+    } else {
+        st->meas = meas;
+        st->sp = sp;
+        st->yaw_target_rad = yaw;
+        st->yaw_target_tick = tick;
+    }
     finish_step(self);
 }
 

@@ -176,6 +176,8 @@ typedef struct {
 typedef struct {
     hgdo_measurement_t meas;        /* last accepted input (bad ticks never land here) */
     hgdo_setpoint_t sp;
+    hgdo_measurement_t attitude_in; /* a steady inner-only tick's input: scratch (step_attitude);
+                                       its position and velocity are never written */
     hgdo_output_t out;
     uint8_t out_mode;               /* applied */
     bool params_loaded;
@@ -847,6 +849,7 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     memset(&self->stab.out, 0, sizeof self->stab.out);
     memset(&self->stab.meas, 0, sizeof self->stab.meas);
     memset(&self->stab.sp, 0, sizeof self->stab.sp);
+    memset(&self->stab.attitude_in, 0, sizeof self->stab.attitude_in);
     self->stab.yaw_target_valid = false;
     self->stab.yaw_target_rad = 0.0f;
     self->stab.yaw_target_tick = 0u;
@@ -906,12 +909,16 @@ static inline __attribute__((always_inline)) void copy_modes(setpoint_mode_t *ds
     }
 }
 
-/* The attitude measurement (what an inner-only tick reads) into the kept input. */
+/* The attitude measurement (what an inner-only tick reads) into the kept input: eta_rad and
+   gyro_radps in one copy (LDM/STM). */
+_Static_assert(offsetof(hgdo_measurement_t, gyro_radps) ==
+                   offsetof(hgdo_measurement_t, eta_rad) + 3u * sizeof(float),
+               "hgdo_measurement_t: eta_rad, then gyro_radps");
+
 static inline __attribute__((always_inline)) void keep_attitude(adapter_t *st,
                                                                 const hgdo_measurement_t *m)
 {
-    memcpy(st->meas.eta_rad, m->eta_rad, sizeof m->eta_rad);
-    memcpy(st->meas.gyro_radps, m->gyro_radps, sizeof m->gyro_radps);
+    memcpy(st->meas.eta_rad, m->eta_rad, 6u * sizeof(float));
 }
 
 /* Convert everything and step: every tick but the steady position-mode ones. The adapter
@@ -968,16 +975,16 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
                                                     const state_t *state, uint32_t tick)
 {
     adapter_t *st = &self->stab;
-    hgdo_measurement_t meas;
-    if (!attitude_from_firmware(state, sensors, &meas)) {
+    /* The core reads eta_rad and gyro_radps only on this tick (hgdo_step_reads: a steady
+       position-mode tick with only the inner loop due), so only they are converted; the
+       scratch's position and velocity are never read (and never written: zero). */
+    hgdo_measurement_t *meas = &st->attitude_in;
+    if (!attitude_from_firmware(state, sensors, meas)) {
         return false;
     }
-    /* not read on this tick; copied so that the core is handed a whole measurement */
-    memcpy(meas.position_m, st->meas.position_m, sizeof meas.position_m);
-    memcpy(meas.velocity_mps, st->meas.velocity_mps, sizeof meas.velocity_mps);
-    hgdo_step(&st->ctrl, &meas, &st->sp, tick, &st->out);
+    hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
     if (st->out.status == HGDO_OK) {
-        keep_attitude(st, &meas);
+        keep_attitude(st, meas);
     } else {
         st->steady_position = false;
     }

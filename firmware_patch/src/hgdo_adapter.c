@@ -155,11 +155,16 @@ typedef struct {
 
 /* Parameters from the param task to the stabilizer task: a sequence lock. The writer (the
    param callback, after the param task finished copying the value) makes seq odd, copies,
-   makes it even; the reader applies a copy only if seq was even and unchanged across it. */
+   makes it even; the reader applies a copy only if seq was even and unchanged across it.
+   events counts what the param task did that the stabilizer task must see: it is bumped
+   after every publish (seq even again) and after every rejection (param_side.rejected
+   counted), so one compare of it per step (adapter_step) stands for both the seq check and
+   the check of param_side.rejected (nRejPar). */
 typedef struct {
     volatile uint32_t seq;
     hgdo_params_t params;
     uint8_t out_mode;
+    volatile uint32_t events;
 } published_params_t;
 
 /* The param task's side: the last accepted set (base of the next write, and what a rejected
@@ -188,6 +193,7 @@ typedef struct {
     setpoint_mode_t accepted_modes; /* the modes of that tick's setpoint */
     int32_t setpoint_kind;
     uint32_t applied_seq;
+    uint32_t seen_events;           /* published.events when the step last caught up with it */
     uint32_t rejected_at_init;      /* nRejPar baseline: param_side.rejected at the last step
                                        or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
@@ -316,6 +322,19 @@ static void publish(hgdo_adapter_t *self, const hgdo_params_t *p, uint8_t out_mo
     self->published.out_mode = out_mode;
     atomic_signal_fence(memory_order_seq_cst);
     self->published.seq++; /* even: complete */
+    atomic_signal_fence(memory_order_seq_cst);
+    self->published.events++;
+}
+
+/* Param task: a write is refused, every tunable back to the last accepted set and the
+   rejection counted, then the event that makes the stabilizer task look (after the count,
+   so that a step that sees the event sees the count). */
+static void reject_write(hgdo_adapter_t *self)
+{
+    self->tunables = self->param_side.tunables;
+    self->param_side.rejected++;
+    atomic_signal_fence(memory_order_seq_cst);
+    self->published.events++;
 }
 
 /* Param task, after a write finished: build the full set from the tunables, validate it and
@@ -329,8 +348,7 @@ static void accept_or_restore(hgdo_adapter_t *self, const hgdo_params_t *next,
     bool ok = t->out_mode <= HGDO_OUT_FORCE_TORQUE && t->pos_500hz <= 1u &&
               hgdo_params_check(next, 0, 0u) == HGDO_OK;
     if (!ok) {
-        self->tunables = self->param_side.tunables;
-        self->param_side.rejected++;
+        reject_write(self);
         return;
     }
     self->param_side.params = *next;
@@ -351,8 +369,7 @@ static void on_preset_write(hgdo_adapter_t *self)
 {
     hgdo_params_t next;
     if (preset_on_airframe(&next, &self->airframe, self->tunables.preset) != HGDO_OK) {
-        self->tunables = self->param_side.tunables;
-        self->param_side.rejected++;
+        reject_write(self);
         return;
     }
     uint8_t preset = self->tunables.preset;
@@ -362,7 +379,8 @@ static void on_preset_write(hgdo_adapter_t *self)
 }
 
 /* nRejPar from its three terms: it is written whenever one of them changes (init, a
-   rejected apply, a step that sees a new param-task rejection), so it always equals
+   rejected apply, a step that sees a new param-task rejection: one after published.events
+   moved), so it always equals
    rejected_at_last_step - rejected_at_init + apply_rejected. */
 static void update_rejected_log(hgdo_adapter_t *self)
 {
@@ -403,13 +421,32 @@ static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *
     }
 }
 
-/* Stabilizer task, start of a step: apply a newly published set. Inline, so that the common
-   step with nothing new costs a compare, not a call with its frame. */
+/* Stabilizer task: apply a newly published set. */
 static inline __attribute__((always_inline)) void apply_published_params(hgdo_adapter_t *self)
 {
     uint32_t seq = self->published.seq;
     if (seq != self->stab.applied_seq && (seq & 1u) == 0u) {
         apply_params_published_as(self, seq);
+    }
+}
+
+/* Stabilizer task, after published.events moved (a step that saw it move, or init): log the
+   rejections the param task counted meanwhile (a step only: init counts them itself, from
+   the last step's baseline), apply a newly published set, and mark the events seen unless a
+   set is still being written or was torn (then the next step looks again). events is read
+   first: whatever the param task counted or published before bumping it is then visible. */
+static inline __attribute__((always_inline)) void
+catch_up_with_param_task(hgdo_adapter_t *self, bool log_rejections)
+{
+    uint32_t events = self->published.events;
+    atomic_signal_fence(memory_order_seq_cst);
+    uint32_t rejected = self->param_side.rejected;
+    if (log_rejections && rejected != self->stab.rejected_at_last_step) {
+        log_new_rejections(self, rejected);
+    }
+    apply_published_params(self);
+    if (self->published.seq == self->stab.applied_seq) {
+        self->stab.seen_events = events;
     }
 }
 
@@ -751,10 +788,7 @@ static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *se
     if (o->status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
-    uint32_t rejected = self->param_side.rejected;
-    if (rejected != self->stab.rejected_at_last_step) {
-        log_new_rejections(self, rejected);
-    }
+    /* a rejected param write: caught up with at the step's start (published.events) */
 }
 
 /* The cycle logs, on every step. */
@@ -831,6 +865,7 @@ static void load_initial_params(hgdo_adapter_t *self)
     self->stab.out_mode = out_mode;
     publish(self, &next, out_mode);
     self->stab.applied_seq = self->published.seq;
+    self->stab.seen_events = self->published.events;
 }
 
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
@@ -843,7 +878,8 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
         load_initial_params(self);
         self->stab.params_loaded = true;
     } else {
-        apply_published_params(self); /* writes made while another controller was active */
+        catch_up_with_param_task(self, false); /* writes made while another controller was
+                                                   active */
     }
     hgdo_init(&self->stab.ctrl, &self->stab.params);
     memset(&self->stab.out, 0, sizeof self->stab.out);
@@ -1060,14 +1096,6 @@ static __attribute__((noinline)) void step_any(hgdo_adapter_t *self)
     finish_step(self);
 }
 
-/* The rest of a steady skipped tick that sees a write the param task rejected (rare). */
-static __attribute__((noinline)) void hold_with_new_rejections(hgdo_adapter_t *self,
-                                                               uint32_t rejected)
-{
-    log_new_rejections(self, rejected);
-    log_cycles(self, cycle_counter() - self->step.start);
-}
-
 /*
  * The step after the parameter check, on the arguments in self->step. A steady position-mode
  * tick (the last one accepted, the same setpoint modes) reads less (hgdo_step_reads): the
@@ -1091,11 +1119,6 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
         uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
             st->out.event_flags = 0u; /* the hold: see above (and the flags log) */
-            uint32_t rejected = self->param_side.rejected;
-            if (rejected != st->rejected_at_last_step) {
-                hold_with_new_rejections(self, rejected);
-                return;
-            }
             log_cycles(self, cycle_counter() - k->start);
             return;
         }
@@ -1111,11 +1134,12 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
     step_any(self);
 }
 
-/* A step with a newly published parameter set (or one being written): apply it if it was
-   read whole (a rejected or torn set leaves the controller as it was), then the step. */
+/* A step after the param task published a set (or is writing one) or rejected a write:
+   log the rejections, apply the set if it was read whole (a rejected or torn set leaves the
+   controller as it was), then the step. */
 static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
 {
-    apply_published_params(self);
+    catch_up_with_param_task(self, true);
     step_dispatch(self);
 }
 
@@ -1134,7 +1158,7 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
     k->setpoint = setpoint;
     k->tick = stabilizerStep;
     k->start = start; /* next to tick: one STRD */
-    if (self->published.seq != self->stab.applied_seq) {
+    if (self->published.events != self->stab.seen_events) {
         step_after_publish(self);
         return;
     }

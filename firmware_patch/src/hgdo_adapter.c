@@ -751,6 +751,11 @@ static inline __attribute__((always_inline)) void log_applied_wrench(adapter_log
            (const char *)o + offsetof(hgdo_output_t, thrust_n), 4u * sizeof(float));
 }
 
+/* Four motor forces, copied as one struct (LDM/STM; a memcpy into control_t became a loop). */
+typedef struct {
+    float f[4];
+} motor4_t;
+
 /* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
    force mode the one the mixer applied. */
 static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
@@ -774,9 +779,7 @@ static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *
         copy3(self->logs.torque, torque);
     } else {
         control->controlMode = controlModeForce;
-        for (int i = 0; i < 4; i++) {
-            control->normalizedForces[i] = o->motor[i];
-        }
+        *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
         log_applied_wrench(&self->logs, o);
     }
 }

@@ -1030,13 +1030,19 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
     return true;
 }
 
-/* Output and logs of a step that read its inputs (out of line: its callers tail-call it). */
-static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
+/* Output and logs of a step that read its inputs: inline in the steady inner and outer
+   paths (no second frame), out of line (finish_step, tail-called) for the others. */
+static inline __attribute__((always_inline)) void finish_step_inline(hgdo_adapter_t *self)
 {
     control_t *control = self->step.control;
     write_control(self, control);
     update_logs(self);
     log_cycles(self, cycle_counter() - self->step.start);
+}
+
+static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
+{
+    finish_step_inline(self);
 }
 
 /*
@@ -1050,8 +1056,10 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
     const adapter_step_scratch_t *k = &self->step;
     if (!step_attitude(self, k->sensors, k->state, k->tick)) {
         step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
+        finish_step(self);
+        return;
     }
-    finish_step(self);
+    finish_step_inline(self);
 }
 
 /* A steady outer tick: the setpoint's modes are those of the last tick, which the core
@@ -1087,7 +1095,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
         st->yaw_target_rad = yaw;
         st->yaw_target_tick = tick;
     }
-    finish_step(self);
+    finish_step_inline(self);
 }
 
 /* Any tick that is not a steady one: convert what the core reads (hgdo_step_reads), step,

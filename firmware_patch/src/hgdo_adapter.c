@@ -183,6 +183,9 @@ typedef struct {
     hgdo_setpoint_t sp;
     hgdo_measurement_t attitude_in; /* a steady inner-only tick's input: scratch (step_attitude);
                                        its position and velocity are never written */
+    hgdo_setpoint_t position_in;    /* a steady outer tick's setpoint: scratch (step_outer); its
+                                       mode, eta_rad and thrust_n hold HGDO_MODE_POSITION, 0, 0
+                                       (init), as position_setpoint writes them */
     hgdo_output_t out;
     uint8_t out_mode;               /* applied */
     bool params_loaded;
@@ -534,16 +537,21 @@ attitude_from_firmware(const state_t *state, const sensorData_t *sensors, hgdo_m
     return true;
 }
 
+/* Three floats copied as one struct (the firmware's x, y, z follow each other). */
+typedef struct {
+    float v[3];
+} float3_t;
+_Static_assert(offsetof(point_t, z) == offsetof(point_t, x) + 2u * sizeof(float) &&
+                   offsetof(velocity_t, z) == offsetof(velocity_t, x) + 2u * sizeof(float),
+               "point_t, velocity_t: x, y, z in a row");
+
 /* The whole measurement; false as attitude_from_firmware. */
 static inline __attribute__((always_inline)) bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
                                       hgdo_measurement_t *m)
 {
-    m->position_m[0] = state->position.x;
-    m->position_m[1] = state->position.y;
-    m->position_m[2] = state->position.z;
-    m->velocity_mps[0] = state->velocity.x;
-    m->velocity_mps[1] = state->velocity.y;
-    m->velocity_mps[2] = state->velocity.z;
+    /* x, y, z as one struct each (LDM/STM) */
+    *(float3_t *)(void *)m->position_m = *(const float3_t *)(const void *)&state->position.x;
+    *(float3_t *)(void *)m->velocity_mps = *(const float3_t *)(const void *)&state->velocity.x;
     return attitude_from_firmware(state, sensors, m);
 }
 
@@ -624,10 +632,11 @@ position_axis(stab_mode_t mode, float pos, float vel, float acc, float measured,
     *sp_acc = abs ? acc : 0.0f;
 }
 
-/* Writes every field the core reads in position mode (the attitude fields to 0). Inline: it
-   runs every step, and the call cost 10 instructions. */
+/* The position, velocity and acceleration targets of a position setpoint (every input read
+   before the first store: sp may be in the instance, which the compiler cannot tell apart
+   from *s or *m). */
 static inline __attribute__((always_inline)) void
-position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
+position_targets(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
 {
     float vx = s->velocity.x, vy = s->velocity.y;
     if (s->velocity_body) {
@@ -637,13 +646,25 @@ position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoin
         vx = c * bx - sn * by;
         vy = sn * bx + c * by;
     }
-    sp->mode = HGDO_MODE_POSITION;
-    position_axis(s->mode.x, s->position.x, vx, s->acceleration.x, m->position_m[0],
-                  &sp->position_m[0], &sp->velocity_mps[0], &sp->acceleration_mps2[0]);
-    position_axis(s->mode.y, s->position.y, vy, s->acceleration.y, m->position_m[1],
-                  &sp->position_m[1], &sp->velocity_mps[1], &sp->acceleration_mps2[1]);
+    float t[9];
+    position_axis(s->mode.x, s->position.x, vx, s->acceleration.x, m->position_m[0], &t[0],
+                  &t[3], &t[6]);
+    position_axis(s->mode.y, s->position.y, vy, s->acceleration.y, m->position_m[1], &t[1],
+                  &t[4], &t[7]);
     position_axis(s->mode.z, s->position.z, s->velocity.z, s->acceleration.z, m->position_m[2],
-                  &sp->position_m[2], &sp->velocity_mps[2], &sp->acceleration_mps2[2]);
+                  &t[2], &t[5], &t[8]);
+    memcpy(sp->position_m, &t[0], sizeof sp->position_m);
+    memcpy(sp->velocity_mps, &t[3], sizeof sp->velocity_mps);
+    memcpy(sp->acceleration_mps2, &t[6], sizeof sp->acceleration_mps2);
+}
+
+/* Writes every field the core reads in position mode (the attitude fields to 0). Inline: it
+   runs every step, and the call cost 10 instructions. */
+static inline __attribute__((always_inline)) void
+position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
+{
+    sp->mode = HGDO_MODE_POSITION;
+    position_targets(s, m, sp);
     sp->eta_rad[0] = 0.0f;
     sp->eta_rad[1] = 0.0f;
     sp->eta_rad[2] = 0.0f;
@@ -889,6 +910,8 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     memset(&self->stab.meas, 0, sizeof self->stab.meas);
     memset(&self->stab.sp, 0, sizeof self->stab.sp);
     memset(&self->stab.attitude_in, 0, sizeof self->stab.attitude_in);
+    memset(&self->stab.position_in, 0, sizeof self->stab.position_in);
+    self->stab.position_in.mode = HGDO_MODE_POSITION;
     self->stab.yaw_target_valid = false;
     self->stab.yaw_target_rad = 0.0f;
     self->stab.yaw_target_tick = 0u;
@@ -1062,6 +1085,16 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
     finish_step_inline(self);
 }
 
+/* position_m, velocity_mps, acceleration_mps2 and yaw_rad: one block of floats */
+#define POSITION_TARGET_FLOATS 10u
+_Static_assert(offsetof(hgdo_setpoint_t, yaw_rad) ==
+                   offsetof(hgdo_setpoint_t, position_m) + 9u * sizeof(float) &&
+               offsetof(hgdo_setpoint_t, velocity_mps) ==
+                   offsetof(hgdo_setpoint_t, position_m) + 3u * sizeof(float) &&
+               offsetof(hgdo_setpoint_t, acceleration_mps2) ==
+                   offsetof(hgdo_setpoint_t, position_m) + 6u * sizeof(float),
+               "hgdo_setpoint_t: position, velocity, acceleration, yaw in one block");
+
 /* A steady outer tick: the setpoint's modes are those of the last tick, which the core
    accepted in position mode (step_dispatch), so classify() gives HGDO_SP_POSITION again (it
    reads only the modes on its way to that kind), setpoint_kind already holds it, the yaw
@@ -1075,7 +1108,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     const setpoint_t *s = k->setpoint;
     uint32_t tick = k->tick;
     hgdo_measurement_t meas;
-    hgdo_setpoint_t sp;
+    hgdo_setpoint_t *sp = &st->position_in; /* its other fields: those of a position setpoint */
     float yaw;
     if (!measurement_from_firmware(k->state, k->sensors, &meas) ||
         (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
@@ -1084,14 +1117,16 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
         finish_step(self);
         return;
     }
-    position_setpoint(s, &meas, &sp);
-    sp.yaw_rad = yaw;
-    hgdo_step(&st->ctrl, &meas, &sp, tick, &st->out);
+    position_targets(s, &meas, sp);
+    sp->yaw_rad = yaw;
+    hgdo_step(&st->ctrl, &meas, sp, tick, &st->out);
     if (st->out.status != HGDO_OK) {
         st->steady_position = false;
     } else {
         st->meas = meas;
-        st->sp = sp;
+        /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
+           thrust_n are already these, so the targets and the yaw are copied, not all */
+        memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
         st->yaw_target_rad = yaw;
         st->yaw_target_tick = tick;
     }

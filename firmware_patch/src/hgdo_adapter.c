@@ -175,6 +175,64 @@ typedef struct {
     uint32_t rejected;
 } param_side_t;
 
+/*
+ * Whether the last tick was steady (a position-mode tick the core accepted) and the modes of
+ * its setpoint, in one: the words same_modes compares the next setpoint's modes with. The
+ * words are read at overlapping offsets (the last one shares its first byte with an earlier
+ * one), so words loaded from any setpoint agree on that byte; "not steady" is a set of words
+ * that disagree there (STEADY_NONE), which therefore equals no setpoint's. One compare of the
+ * modes then stands for the flag and the modes. On the vehicle (seven one-byte enums) the
+ * words are at 0 and 3; on a PC (seven 4-byte enums) at 0, 4, .., 24 and 2.
+ */
+#define MODE_BYTES sizeof(setpoint_mode_t)
+#define MODE_WORDS (MODE_BYTES / 4u + 1u)
+_Static_assert(MODE_BYTES >= 8u || MODE_BYTES % 4u != 0u, "setpoint_mode_t: an overlapping word");
+_Static_assert(MODE_BYTES >= 5u, "setpoint_mode_t: compared as words");
+
+typedef struct {
+    uint32_t w[MODE_WORDS];
+} steady_modes_t;
+
+/* Not steady: the last word's first byte is 1, where the earlier word it overlaps has 0. */
+#define STEADY_NONE {.w = {[MODE_WORDS - 1u] = 1u}}
+
+/* Word i of the modes (steady_modes_t): 4 i, the last one at MODE_BYTES - 4 (it overlaps
+   the one before) or, with no bytes left over, at 2 (it overlaps word 0). */
+static inline __attribute__((always_inline)) uint32_t mode_word(const setpoint_mode_t *m,
+                                                                size_t i)
+{
+    size_t at = (i + 1u < MODE_WORDS) ? 4u * i : ((MODE_BYTES % 4u != 0u) ? MODE_BYTES - 4u : 2u);
+    uint32_t w;
+    memcpy(&w, (const unsigned char *)m + at, 4u);
+    return w;
+}
+
+/* The last tick was steady and its setpoint had these modes (false if it was not steady). */
+static inline __attribute__((always_inline)) bool same_modes(const setpoint_mode_t *m,
+                                                             const steady_modes_t *steady)
+{
+    uint32_t diff = 0u;
+    for (size_t i = 0u; i < MODE_WORDS; i++) {
+        diff |= mode_word(m, i) ^ steady->w[i];
+    }
+    return diff == 0u;
+}
+
+/* Steady, with these modes (on the vehicle two loads and two stores). */
+static inline __attribute__((always_inline)) void set_steady(steady_modes_t *steady,
+                                                             const setpoint_mode_t *m)
+{
+    for (size_t i = 0u; i < MODE_WORDS; i++) {
+        steady->w[i] = mode_word(m, i);
+    }
+}
+
+static inline __attribute__((always_inline)) void clear_steady(steady_modes_t *steady)
+{
+    const steady_modes_t none = STEADY_NONE;
+    *steady = none;
+}
+
 /* The fields the adapter itself reads or writes every tick first, the core's controller (which
    it reaches through a pointer) last: a float field within 1 KiB of the instance is one load
    or store from its address (VLDR/VSTR and the compiler's float moves encode no more). */
@@ -190,10 +248,10 @@ typedef struct {
     uint8_t out_mode;               /* applied */
     bool params_loaded;
     bool yaw_target_valid;
-    bool steady_position;           /* the last tick was a position-mode tick the core accepted */
     float yaw_target_rad;
     uint32_t yaw_target_tick;       /* the tick yaw_target_rad was set */
-    setpoint_mode_t accepted_modes; /* the modes of that tick's setpoint */
+    steady_modes_t steady;          /* the last tick a position-mode tick the core accepted,
+                                       and the modes of its setpoint (steady_modes_t) */
     int32_t setpoint_kind;
     uint32_t applied_seq;
     uint32_t seen_events;           /* published.events when the step last caught up with it */
@@ -412,7 +470,7 @@ static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *
         return; /* written meanwhile: the next step reads it again */
     }
     self->stab.applied_seq = seq;
-    self->stab.steady_position = false; /* this step converts and writes control_t whole */
+    clear_steady(&self->stab.steady); /* this step converts and writes control_t whole */
     hgdo_params_t old = self->stab.params;
     if (hgdo_set_params(&self->stab.ctrl, &next) == HGDO_OK) {
         resync_on_rate_change(&self->stab.ctrl, &old, &next);
@@ -915,8 +973,7 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     self->stab.yaw_target_valid = false;
     self->stab.yaw_target_rad = 0.0f;
     self->stab.yaw_target_tick = 0u;
-    self->stab.steady_position = false;
-    memset(&self->stab.accepted_modes, 0, sizeof self->stab.accepted_modes);
+    clear_steady(&self->stab.steady);
     self->stab.setpoint_kind = HGDO_SP_OFF;
     self->stab.rejected_at_init = self->stab.rejected_at_last_step;
     self->stab.rejected_at_last_step = self->param_side.rejected;
@@ -929,46 +986,6 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
 bool hgdo_adapter_test(const hgdo_adapter_t *self)
 {
     return hgdo_params_check(&self->stab.params, 0, 0u) == HGDO_OK;
-}
-
-/* Modes equal, compared as 32-bit words (on the vehicle seven one-byte enums: two loads each). */
-static inline __attribute__((always_inline)) bool same_modes(const setpoint_mode_t *a,
-                                                             const setpoint_mode_t *b)
-{
-    _Static_assert(sizeof(setpoint_mode_t) >= 4u, "setpoint_mode_t: compared as words");
-    const unsigned char *pa = (const unsigned char *)a, *pb = (const unsigned char *)b;
-    uint32_t diff = 0u, wa, wb;
-    size_t i = 0u;
-    for (; i + 4u <= sizeof(setpoint_mode_t); i += 4u) {
-        memcpy(&wa, pa + i, 4u);
-        memcpy(&wb, pb + i, 4u);
-        diff |= wa ^ wb;
-    }
-    if (i < sizeof(setpoint_mode_t)) { /* the last word overlaps the one before */
-        memcpy(&wa, pa + sizeof(setpoint_mode_t) - 4u, 4u);
-        memcpy(&wb, pb + sizeof(setpoint_mode_t) - 4u, 4u);
-        diff |= wa ^ wb;
-    }
-    return diff == 0u;
-}
-
-/* Modes copied as 32-bit words, as same_modes reads them (on the vehicle two loads and two
-   stores, where a struct copy moves the seven bytes one by one). */
-static inline __attribute__((always_inline)) void copy_modes(setpoint_mode_t *dst,
-                                                             const setpoint_mode_t *src)
-{
-    unsigned char *pd = (unsigned char *)dst;
-    const unsigned char *ps = (const unsigned char *)src;
-    uint32_t w;
-    size_t i = 0u;
-    for (; i + 4u <= sizeof(setpoint_mode_t); i += 4u) {
-        memcpy(&w, ps + i, 4u);
-        memcpy(pd + i, &w, 4u);
-    }
-    if (i < sizeof(setpoint_mode_t)) { /* the last word overlaps the one before */
-        memcpy(&w, ps + sizeof(setpoint_mode_t) - 4u, 4u);
-        memcpy(pd + sizeof(setpoint_mode_t) - 4u, &w, 4u);
-    }
 }
 
 /* The attitude measurement (what an inner-only tick reads) into the kept input: eta_rad and
@@ -1003,7 +1020,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     st->setpoint_kind = kind;
     uint32_t reads = reads_all ? HGDO_READS_ALL : hgdo_step_reads(&st->ctrl, sp.mode, tick);
     hgdo_step(&st->ctrl, &meas, &sp, tick, &st->out);
-    st->steady_position = false;
+    clear_steady(&st->steady);
     if (st->out.status != HGDO_OK) {
         return;
     }
@@ -1024,8 +1041,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
         st->yaw_target_valid = true;
     }
     if (kind == HGDO_SP_POSITION) {
-        st->steady_position = true;
-        copy_modes(&st->accepted_modes, &setpoint->mode);
+        set_steady(&st->steady, &setpoint->mode);
     }
 }
 
@@ -1048,7 +1064,7 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
     if (st->out.status == HGDO_OK) {
         keep_attitude(st, meas);
     } else {
-        st->steady_position = false;
+        clear_steady(&st->steady);
     }
     return true;
 }
@@ -1098,7 +1114,7 @@ _Static_assert(offsetof(hgdo_setpoint_t, yaw_rad) ==
 /* A steady outer tick: the setpoint's modes are those of the last tick, which the core
    accepted in position mode (step_dispatch), so classify() gives HGDO_SP_POSITION again (it
    reads only the modes on its way to that kind), setpoint_kind already holds it, the yaw
-   target is valid (set by that tick), accepted_modes already holds these modes and the tick
+   target is valid (set by that tick), stab.steady already holds these modes and the tick
    reads everything (hgdo_reads_of). Input the adapter rejects takes step_converted's path,
    which converts all again and hands it to the core's fault path, as before. */
 static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
@@ -1121,7 +1137,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     sp->yaw_rad = yaw;
     hgdo_step(&st->ctrl, &meas, sp, tick, &st->out);
     if (st->out.status != HGDO_OK) {
-        st->steady_position = false;
+        clear_steady(&st->steady);
     } else {
         st->meas = meas;
         /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
@@ -1149,7 +1165,7 @@ static __attribute__((noinline)) void step_any(hgdo_adapter_t *self)
  * only; a tick that reads neither (a steady skipped tick, every other tick at the default
  * rates) is done here. Its hold writes only the flags of what hgdo_hold_unread_tick writes,
  * because st->out holds the rest already: a steady tick follows a tick the core accepted in
- * position mode (steady_position is set only then; init, a parameter apply and every rejected
+ * position mode (stab.steady is set only then; init, a parameter apply and every rejected
  * tick clear it), so st->out.status is HGDO_OK, and st->out.motor equals ctrl.last_motor bit
  * for bit (hgdo_step ends every accepted position-mode tick with the two equal: an inner tick
  * commits last_motor from the bits of out->motor, any other tick copies last_motor into
@@ -1161,7 +1177,7 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
 {
     adapter_step_scratch_t *k = &self->step;
     adapter_t *st = &self->stab;
-    if (st->steady_position && same_modes(&k->setpoint->mode, &st->accepted_modes)) {
+    if (same_modes(&k->setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
             st->out.event_flags = 0u; /* the hold: see above (and the flags log) */
@@ -1300,6 +1316,7 @@ uint32_t hgdo_adapter_size(void)
 void hgdo_adapter_defaults(hgdo_adapter_t *self)
 {
     memset(self, 0, sizeof *self);
+    clear_steady(&self->stab.steady);
     self->tunables = tunable_defaults;
     self->airframe = airframe_defaults;
 }
@@ -1340,7 +1357,8 @@ void hgdo_adapter_param_written(hgdo_adapter_t *self, bool preset_written)
 
 /* ---- the firmware's view: one static instance ---------------------------------------------- */
 /* Initialised in .data: the firmware reports a parameter's default from the .data image. */
-static hgdo_adapter_t firmware_adapter = {.tunables = ADAPTER_TUNABLE_DEFAULTS,
+static hgdo_adapter_t firmware_adapter = {.stab = {.steady = STEADY_NONE},
+                                          .tunables = ADAPTER_TUNABLE_DEFAULTS,
                                           .airframe = ADAPTER_AIRFRAME_DEFAULTS};
 
 hgdo_adapter_t *hgdo_adapter_instance(void)

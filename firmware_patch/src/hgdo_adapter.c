@@ -1205,8 +1205,20 @@ static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
     step_dispatch(self);
 }
 
-/* Every tick. The arguments go to self->step first: the out-of-line parts take them from
-   there, so the skipped tick's path keeps no argument in a register and saves none. */
+/* The step's arguments to self->step, for its out-of-line parts. */
+static inline __attribute__((always_inline)) void
+keep_args(adapter_step_scratch_t *k, control_t *control, const setpoint_t *setpoint,
+          const sensorData_t *sensors, const state_t *state)
+{
+    k->control = control;
+    k->sensors = sensors;
+    k->state = state;
+    k->setpoint = setpoint;
+}
+
+/* Every tick: step_dispatch's choice made on the arguments themselves, so that the steady
+   skipped tick (done here) stores none of them; every other path stores them to self->step
+   first (keep_args) and tail-calls its out-of-line part, which takes them from there. */
 static inline __attribute__((always_inline)) void
 adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
              const sensorData_t *sensors, const state_t *state,
@@ -1214,17 +1226,35 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
 {
     uint32_t start = cycle_counter();
     adapter_step_scratch_t *k = &self->step;
-    k->control = control;
-    k->sensors = sensors;
-    k->state = state;
-    k->setpoint = setpoint;
+    adapter_t *st = &self->stab;
     k->tick = stabilizerStep;
     k->start = start; /* next to tick: one STRD */
-    if (self->published.events != self->stab.seen_events) {
+    if (self->published.events != st->seen_events) {
+        keep_args(k, control, setpoint, sensors, state);
         step_after_publish(self);
         return;
     }
-    step_dispatch(self);
+    if (same_modes(&setpoint->mode, &st->steady)) { /* also: the last tick was steady */
+        uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
+        if (__builtin_expect(reads == HGDO_READS_MODE, 1)) { /* laid out first */
+            st->out.event_flags = 0u; /* the hold: see step_dispatch (and the flags log) */
+            log_cycles(self, cycle_counter() - k->start);
+            return;
+        }
+        keep_args(k, control, setpoint, sensors, state);
+        if (reads == HGDO_READS_ATTITUDE) {
+            step_inner(self);
+            return;
+        }
+        if (reads == HGDO_READS_ALL) {
+            step_outer(self);
+            return;
+        }
+        step_any(self);
+        return;
+    }
+    keep_args(k, control, setpoint, sensors, state);
+    step_any(self);
 }
 
 #if !defined(__ARM_ARCH_7EM__)

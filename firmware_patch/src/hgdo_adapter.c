@@ -233,6 +233,16 @@ static inline __attribute__((always_inline)) void clear_steady(steady_modes_t *s
     *steady = none;
 }
 
+/* The high-level commander's modes (x, y, z and yaw modeAbs; quat not modeAbs, so the yaw
+   is the setpoint's attitude.yaw: yaw_target_from): a steady outer tick with them and no
+   body-frame velocity takes the setpoint's position, velocity and acceleration as they are
+   (position_axis of modeAbs) and its yaw (step_outer). */
+static bool commander_modes(const setpoint_mode_t *md)
+{
+    return md->x == modeAbs && md->y == modeAbs && md->z == modeAbs && md->yaw == modeAbs &&
+           md->quat != modeAbs;
+}
+
 /* The fields the adapter itself reads or writes every tick first, the core's controller (which
    it reaches through a pointer) last: a float field within 1 KiB of the instance is one load
    or store from its address (VLDR/VSTR and the compiler's float moves encode no more). */
@@ -252,6 +262,8 @@ typedef struct {
     uint32_t yaw_target_tick;       /* the tick yaw_target_rad was set */
     steady_modes_t steady;          /* the last tick a position-mode tick the core accepted,
                                        and the modes of its setpoint (steady_modes_t) */
+    bool steady_commander;          /* set with steady: those modes are the high-level
+                                       commander's (commander_modes) */
     int32_t setpoint_kind;
     uint32_t applied_seq;
     uint32_t seen_events;           /* published.events when the step last caught up with it */
@@ -974,6 +986,7 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     self->stab.yaw_target_rad = 0.0f;
     self->stab.yaw_target_tick = 0u;
     clear_steady(&self->stab.steady);
+    self->stab.steady_commander = false;
     self->stab.setpoint_kind = HGDO_SP_OFF;
     self->stab.rejected_at_init = self->stab.rejected_at_last_step;
     self->stab.rejected_at_last_step = self->param_side.rejected;
@@ -1042,6 +1055,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     }
     if (kind == HGDO_SP_POSITION) {
         set_steady(&st->steady, &setpoint->mode);
+        st->steady_commander = commander_modes(&setpoint->mode);
     }
 }
 
@@ -1101,6 +1115,9 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
     finish_step_inline(self);
 }
 
+_Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
+               "acc_t: x, y, z in a row");
+
 /* position_m, velocity_mps, acceleration_mps2 and yaw_rad: one block of floats */
 #define POSITION_TARGET_FLOATS 10u
 _Static_assert(offsetof(hgdo_setpoint_t, yaw_rad) ==
@@ -1126,14 +1143,23 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     hgdo_measurement_t meas;
     hgdo_setpoint_t *sp = &st->position_in; /* its other fields: those of a position setpoint */
     float yaw;
-    if (!measurement_from_firmware(k->state, k->sensors, &meas) ||
-        (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-        !yaw_target_from(self, s, &meas, tick, true, &yaw)) {
-        step_converted(self, s, k->sensors, k->state, tick, true);
-        finish_step(self);
-        return;
+    bool ok = measurement_from_firmware(k->state, k->sensors, &meas);
+    if (ok && st->steady_commander && !s->velocity_body) {
+        /* position_targets and yaw_target_from for the commander's modes (commander_modes) */
+        *(float3_t *)(void *)sp->position_m = *(const float3_t *)(const void *)&s->position.x;
+        *(float3_t *)(void *)sp->velocity_mps = *(const float3_t *)(const void *)&s->velocity.x;
+        *(float3_t *)(void *)sp->acceleration_mps2 =
+            *(const float3_t *)(const void *)&s->acceleration.x;
+        yaw = s->attitude.yaw * DEG_TO_RAD;
+    } else {
+        if (!ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
+            !yaw_target_from(self, s, &meas, tick, true, &yaw)) {
+            step_converted(self, s, k->sensors, k->state, tick, true);
+            finish_step(self);
+            return;
+        }
+        position_targets(s, &meas, sp);
     }
-    position_targets(s, &meas, sp);
     sp->yaw_rad = yaw;
     hgdo_step(&st->ctrl, &meas, sp, tick, &st->out);
     if (st->out.status != HGDO_OK) {

@@ -1231,6 +1231,24 @@ static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
     step_dispatch(self);
 }
 
+/* hgdo_reads_of(c, HGDO_MODE_POSITION, tick) on a steady tick: the last tick was a
+   position-mode tick the core accepted, so no fault is pending and an attitude command is
+   held (hgdo_step_reads: "the last tick was valid", "a position-mode tick ran since
+   init/reset/cut/off"; in hgdo_step an accepted tick ends with fault_ticks = 0, and a
+   position-mode one has run the outer loop once since init or a restart, which set
+   have_outer_cmd; the steady ticks between change neither, and every path that could
+   (a rejected tick, a parameter apply, init) clears stab.steady), and what remains of it is
+   the schedule on tick. */
+static inline __attribute__((always_inline)) uint32_t steady_reads(const hgdo_controller_t *c,
+                                                                   uint32_t tick)
+{
+    if (tick % (uint32_t)c->derived.ticks_per_inner != 0u) {
+        return HGDO_READS_MODE; /* not an inner tick, so not an outer one either */
+    }
+    return (tick % (uint32_t)c->derived.ticks_per_outer == 0u) ? HGDO_READS_ALL
+                                                                : HGDO_READS_ATTITUDE;
+}
+
 /* The step's arguments to self->step, for its out-of-line parts. */
 static inline __attribute__((always_inline)) void
 keep_args(adapter_step_scratch_t *k, control_t *control, const setpoint_t *setpoint,
@@ -1261,7 +1279,7 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
         return;
     }
     if (same_modes(&setpoint->mode, &st->steady)) { /* also: the last tick was steady */
-        uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, stabilizerStep);
+        uint32_t reads = steady_reads(&st->ctrl, stabilizerStep);
         if (__builtin_expect(reads == HGDO_READS_MODE, 1)) { /* laid out first */
             st->out.event_flags = 0u; /* the hold: see step_dispatch (and the flags log) */
             log_cycles(self, cycle_counter() - k->start);

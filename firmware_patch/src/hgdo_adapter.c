@@ -138,24 +138,33 @@ typedef struct {
 #define CYCLE_WINDOW_CALLS 1000u /* cycMean: 1 s of 1 kHz steps */
 #define CYCLE_WINDOW_CALL (1ull << 42) /* one call in the window word (log_cycles) */
 
-/* d1*, d2*, s1*, s2* are logged straight from the core's output (stab.out), not copied. */
+/* d1*, d2*, s1*, s2* are logged straight from the core's output (stab.out), not copied; so
+   are status, flags and spKind, as the low byte(s) of the int32 fields they are narrowed from
+   (stab.out.status, stab.out.event_flags, stab.setpoint_kind: the targets are little-endian,
+   checked below): every step that writes those fields is logged, so the narrowed copies the
+   adapter kept equalled those bytes after every step. */
+#if !defined(__BYTE_ORDER__) || __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "the status, flags and spKind logs read the low bytes of int32 fields: little-endian only"
+#endif
 typedef struct {
     float thrust, torque[3];
     float cycles_mean;
-    int8_t status;
-    uint8_t setpoint_kind;
-    uint16_t flags;
     uint32_t bad_input_ticks, rejected_params, unsupported_ticks;
     uint32_t cycles_last, cycles_max;
 } adapter_logs_t;
 
 /* Parameters from the param task to the stabilizer task: a sequence lock. The writer (the
    param callback, after the param task finished copying the value) makes seq odd, copies,
-   makes it even; the reader applies a copy only if seq was even and unchanged across it. */
+   makes it even; the reader applies a copy only if seq was even and unchanged across it.
+   events counts what the param task did that the stabilizer task must see: it is bumped
+   after every publish (seq even again) and after every rejection (param_side.rejected
+   counted), so one compare of it per step (adapter_step) stands for both the seq check and
+   the check of param_side.rejected (nRejPar). */
 typedef struct {
     volatile uint32_t seq;
     hgdo_params_t params;
     uint8_t out_mode;
+    volatile uint32_t events;
 } published_params_t;
 
 /* The param task's side: the last accepted set (base of the next write, and what a rejected
@@ -166,22 +175,98 @@ typedef struct {
     uint32_t rejected;
 } param_side_t;
 
+/*
+ * Whether the last tick was steady (a position-mode tick the core accepted) and the modes of
+ * its setpoint, in one: the words same_modes compares the next setpoint's modes with. The
+ * words are read at overlapping offsets (the last one shares its first byte with an earlier
+ * one), so words loaded from any setpoint agree on that byte; "not steady" is a set of words
+ * that disagree there (STEADY_NONE), which therefore equals no setpoint's. One compare of the
+ * modes then stands for the flag and the modes. On the vehicle (seven one-byte enums) the
+ * words are at 0 and 3; on a PC (seven 4-byte enums) at 0, 4, .., 24 and 2.
+ */
+#define MODE_BYTES sizeof(setpoint_mode_t)
+#define MODE_WORDS (MODE_BYTES / 4u + 1u)
+_Static_assert(MODE_BYTES >= 8u || MODE_BYTES % 4u != 0u, "setpoint_mode_t: an overlapping word");
+_Static_assert(MODE_BYTES >= 5u, "setpoint_mode_t: compared as words");
+
+typedef struct {
+    uint32_t w[MODE_WORDS];
+} steady_modes_t;
+
+/* Not steady: the last word's first byte is 1, where the earlier word it overlaps has 0. */
+#define STEADY_NONE {.w = {[MODE_WORDS - 1u] = 1u}}
+
+/* Word i of the modes (steady_modes_t): 4 i, the last one at MODE_BYTES - 4 (it overlaps
+   the one before) or, with no bytes left over, at 2 (it overlaps word 0). */
+static inline __attribute__((always_inline)) uint32_t mode_word(const setpoint_mode_t *m,
+                                                                size_t i)
+{
+    size_t at = (i + 1u < MODE_WORDS) ? 4u * i : ((MODE_BYTES % 4u != 0u) ? MODE_BYTES - 4u : 2u);
+    uint32_t w;
+    memcpy(&w, (const unsigned char *)m + at, 4u);
+    return w;
+}
+
+/* The last tick was steady and its setpoint had these modes (false if it was not steady). */
+static inline __attribute__((always_inline)) bool same_modes(const setpoint_mode_t *m,
+                                                             const steady_modes_t *steady)
+{
+    uint32_t diff = 0u;
+    for (size_t i = 0u; i < MODE_WORDS; i++) {
+        diff |= mode_word(m, i) ^ steady->w[i];
+    }
+    return diff == 0u;
+}
+
+/* Steady, with these modes (on the vehicle two loads and two stores). */
+static inline __attribute__((always_inline)) void set_steady(steady_modes_t *steady,
+                                                             const setpoint_mode_t *m)
+{
+    for (size_t i = 0u; i < MODE_WORDS; i++) {
+        steady->w[i] = mode_word(m, i);
+    }
+}
+
+static inline __attribute__((always_inline)) void clear_steady(steady_modes_t *steady)
+{
+    const steady_modes_t none = STEADY_NONE;
+    *steady = none;
+}
+
+/* The high-level commander's modes (x, y, z and yaw modeAbs; quat not modeAbs, so the yaw
+   is the setpoint's attitude.yaw: yaw_target_from): a steady outer tick with them and no
+   body-frame velocity takes the setpoint's position, velocity and acceleration as they are
+   (position_axis of modeAbs) and its yaw (step_outer). */
+static bool commander_modes(const setpoint_mode_t *md)
+{
+    return md->x == modeAbs && md->y == modeAbs && md->z == modeAbs && md->yaw == modeAbs &&
+           md->quat != modeAbs;
+}
+
 /* The fields the adapter itself reads or writes every tick first, the core's controller (which
    it reaches through a pointer) last: a float field within 1 KiB of the instance is one load
    or store from its address (VLDR/VSTR and the compiler's float moves encode no more). */
 typedef struct {
     hgdo_measurement_t meas;        /* last accepted input (bad ticks never land here) */
     hgdo_setpoint_t sp;
+    hgdo_measurement_t attitude_in; /* a steady inner-only tick's input: scratch (step_attitude);
+                                       its position and velocity are never written */
+    hgdo_setpoint_t position_in;    /* a steady outer tick's setpoint: scratch (step_outer); its
+                                       mode, eta_rad and thrust_n hold HGDO_MODE_POSITION, 0, 0
+                                       (init), as position_setpoint writes them */
     hgdo_output_t out;
     uint8_t out_mode;               /* applied */
     bool params_loaded;
     bool yaw_target_valid;
-    bool steady_position;           /* the last tick was a position-mode tick the core accepted */
     float yaw_target_rad;
     uint32_t yaw_target_tick;       /* the tick yaw_target_rad was set */
-    setpoint_mode_t accepted_modes; /* the modes of that tick's setpoint */
+    steady_modes_t steady;          /* the last tick a position-mode tick the core accepted,
+                                       and the modes of its setpoint (steady_modes_t) */
+    bool steady_commander;          /* set with steady: those modes are the high-level
+                                       commander's (commander_modes) */
     int32_t setpoint_kind;
     uint32_t applied_seq;
+    uint32_t seen_events;           /* published.events when the step last caught up with it */
     uint32_t rejected_at_init;      /* nRejPar baseline: param_side.rejected at the last step
                                        or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
@@ -310,6 +395,19 @@ static void publish(hgdo_adapter_t *self, const hgdo_params_t *p, uint8_t out_mo
     self->published.out_mode = out_mode;
     atomic_signal_fence(memory_order_seq_cst);
     self->published.seq++; /* even: complete */
+    atomic_signal_fence(memory_order_seq_cst);
+    self->published.events++;
+}
+
+/* Param task: a write is refused, every tunable back to the last accepted set and the
+   rejection counted, then the event that makes the stabilizer task look (after the count,
+   so that a step that sees the event sees the count). */
+static void reject_write(hgdo_adapter_t *self)
+{
+    self->tunables = self->param_side.tunables;
+    self->param_side.rejected++;
+    atomic_signal_fence(memory_order_seq_cst);
+    self->published.events++;
 }
 
 /* Param task, after a write finished: build the full set from the tunables, validate it and
@@ -323,8 +421,7 @@ static void accept_or_restore(hgdo_adapter_t *self, const hgdo_params_t *next,
     bool ok = t->out_mode <= HGDO_OUT_FORCE_TORQUE && t->pos_500hz <= 1u &&
               hgdo_params_check(next, 0, 0u) == HGDO_OK;
     if (!ok) {
-        self->tunables = self->param_side.tunables;
-        self->param_side.rejected++;
+        reject_write(self);
         return;
     }
     self->param_side.params = *next;
@@ -345,8 +442,7 @@ static void on_preset_write(hgdo_adapter_t *self)
 {
     hgdo_params_t next;
     if (preset_on_airframe(&next, &self->airframe, self->tunables.preset) != HGDO_OK) {
-        self->tunables = self->param_side.tunables;
-        self->param_side.rejected++;
+        reject_write(self);
         return;
     }
     uint8_t preset = self->tunables.preset;
@@ -356,7 +452,8 @@ static void on_preset_write(hgdo_adapter_t *self)
 }
 
 /* nRejPar from its three terms: it is written whenever one of them changes (init, a
-   rejected apply, a step that sees a new param-task rejection), so it always equals
+   rejected apply, a step that sees a new param-task rejection: one after published.events
+   moved), so it always equals
    rejected_at_last_step - rejected_at_init + apply_rejected. */
 static void update_rejected_log(hgdo_adapter_t *self)
 {
@@ -385,7 +482,7 @@ static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *
         return; /* written meanwhile: the next step reads it again */
     }
     self->stab.applied_seq = seq;
-    self->stab.steady_position = false; /* this step converts and writes control_t whole */
+    clear_steady(&self->stab.steady); /* this step converts and writes control_t whole */
     hgdo_params_t old = self->stab.params;
     if (hgdo_set_params(&self->stab.ctrl, &next) == HGDO_OK) {
         resync_on_rate_change(&self->stab.ctrl, &old, &next);
@@ -397,13 +494,32 @@ static __attribute__((noinline)) void apply_params_published_as(hgdo_adapter_t *
     }
 }
 
-/* Stabilizer task, start of a step: apply a newly published set. Inline, so that the common
-   step with nothing new costs a compare, not a call with its frame. */
+/* Stabilizer task: apply a newly published set. */
 static inline __attribute__((always_inline)) void apply_published_params(hgdo_adapter_t *self)
 {
     uint32_t seq = self->published.seq;
     if (seq != self->stab.applied_seq && (seq & 1u) == 0u) {
         apply_params_published_as(self, seq);
+    }
+}
+
+/* Stabilizer task, after published.events moved (a step that saw it move, or init): log the
+   rejections the param task counted meanwhile (a step only: init counts them itself, from
+   the last step's baseline), apply a newly published set, and mark the events seen unless a
+   set is still being written or was torn (then the next step looks again). events is read
+   first: whatever the param task counted or published before bumping it is then visible. */
+static inline __attribute__((always_inline)) void
+catch_up_with_param_task(hgdo_adapter_t *self, bool log_rejections)
+{
+    uint32_t events = self->published.events;
+    atomic_signal_fence(memory_order_seq_cst);
+    uint32_t rejected = self->param_side.rejected;
+    if (log_rejections && rejected != self->stab.rejected_at_last_step) {
+        log_new_rejections(self, rejected);
+    }
+    apply_published_params(self);
+    if (self->published.seq == self->stab.applied_seq) {
+        self->stab.seen_events = events;
     }
 }
 
@@ -491,25 +607,32 @@ attitude_from_firmware(const state_t *state, const sensorData_t *sensors, hgdo_m
     return true;
 }
 
+/* Three floats copied as one struct (the firmware's x, y, z follow each other). */
+typedef struct {
+    float v[3];
+} float3_t;
+_Static_assert(offsetof(point_t, z) == offsetof(point_t, x) + 2u * sizeof(float) &&
+                   offsetof(velocity_t, z) == offsetof(velocity_t, x) + 2u * sizeof(float),
+               "point_t, velocity_t: x, y, z in a row");
+
 /* The whole measurement; false as attitude_from_firmware. */
-static bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
+static inline __attribute__((always_inline)) bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
                                       hgdo_measurement_t *m)
 {
-    m->position_m[0] = state->position.x;
-    m->position_m[1] = state->position.y;
-    m->position_m[2] = state->position.z;
-    m->velocity_mps[0] = state->velocity.x;
-    m->velocity_mps[1] = state->velocity.y;
-    m->velocity_mps[2] = state->velocity.z;
+    /* x, y, z as one struct each (LDM/STM) */
+    *(float3_t *)(void *)m->position_m = *(const float3_t *)(const void *)&state->position.x;
+    *(float3_t *)(void *)m->velocity_mps = *(const float3_t *)(const void *)&state->velocity.x;
     return attitude_from_firmware(state, sensors, m);
 }
 
 /* Candidate yaw target from the setpoint: absolute, integrated rate, the full-state
-   quaternion's yaw, or held. Adapter state changes only after the core accepted the tick. */
-static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
-                       const hgdo_measurement_t *m, uint32_t tick, float *yaw)
+   quaternion's yaw, or held. Adapter state changes only after the core accepted the tick.
+   valid: self->stab.yaw_target_valid (a steady tick passes the constant true it holds then). */
+static inline __attribute__((always_inline)) bool
+yaw_target_from(const hgdo_adapter_t *self, const setpoint_t *s, const hgdo_measurement_t *m,
+                uint32_t tick, bool valid, float *yaw)
 {
-    float target = self->stab.yaw_target_valid ? self->stab.yaw_target_rad : m->eta_rad[2];
+    float target = valid ? self->stab.yaw_target_rad : m->eta_rad[2];
     if (s->mode.quat == modeAbs) {
         float eta[3];
         euler_from_quaternion(&s->attitudeQuaternion, eta); /* validated by the caller */
@@ -523,7 +646,7 @@ static bool yaw_target(const hgdo_adapter_t *self, const setpoint_t *s,
         /* over the ticks since the target was set: the setpoint is converted on the ticks
            that read it (every outer tick in steady flight), at most one outer period counts
            (a fault's gap is not made up), so at most 0.63 rad: one wrap keeps [-pi, pi] */
-        uint32_t elapsed = self->stab.yaw_target_valid ? tick - self->stab.yaw_target_tick : 1u;
+        uint32_t elapsed = valid ? tick - self->stab.yaw_target_tick : 1u;
         uint32_t period = (uint32_t)self->stab.ctrl.derived.ticks_per_outer;
         elapsed = (elapsed < period) ? elapsed : period;
         float dt_s = (float)elapsed / (float)self->stab.params.tick_rate_hz;
@@ -579,10 +702,11 @@ position_axis(stab_mode_t mode, float pos, float vel, float acc, float measured,
     *sp_acc = abs ? acc : 0.0f;
 }
 
-/* Writes every field the core reads in position mode (the attitude fields to 0). Inline: it
-   runs every step, and the call cost 10 instructions. */
+/* The position, velocity and acceleration targets of a position setpoint (every input read
+   before the first store: sp may be in the instance, which the compiler cannot tell apart
+   from *s or *m). */
 static inline __attribute__((always_inline)) void
-position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
+position_targets(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
 {
     float vx = s->velocity.x, vy = s->velocity.y;
     if (s->velocity_body) {
@@ -592,13 +716,25 @@ position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoin
         vx = c * bx - sn * by;
         vy = sn * bx + c * by;
     }
-    sp->mode = HGDO_MODE_POSITION;
-    position_axis(s->mode.x, s->position.x, vx, s->acceleration.x, m->position_m[0],
-                  &sp->position_m[0], &sp->velocity_mps[0], &sp->acceleration_mps2[0]);
-    position_axis(s->mode.y, s->position.y, vy, s->acceleration.y, m->position_m[1],
-                  &sp->position_m[1], &sp->velocity_mps[1], &sp->acceleration_mps2[1]);
+    float t[9];
+    position_axis(s->mode.x, s->position.x, vx, s->acceleration.x, m->position_m[0], &t[0],
+                  &t[3], &t[6]);
+    position_axis(s->mode.y, s->position.y, vy, s->acceleration.y, m->position_m[1], &t[1],
+                  &t[4], &t[7]);
     position_axis(s->mode.z, s->position.z, s->velocity.z, s->acceleration.z, m->position_m[2],
-                  &sp->position_m[2], &sp->velocity_mps[2], &sp->acceleration_mps2[2]);
+                  &t[2], &t[5], &t[8]);
+    memcpy(sp->position_m, &t[0], sizeof sp->position_m);
+    memcpy(sp->velocity_mps, &t[3], sizeof sp->velocity_mps);
+    memcpy(sp->acceleration_mps2, &t[6], sizeof sp->acceleration_mps2);
+}
+
+/* Writes every field the core reads in position mode (the attitude fields to 0). Inline: it
+   runs every step, and the call cost 10 instructions. */
+static inline __attribute__((always_inline)) void
+position_setpoint(const setpoint_t *s, const hgdo_measurement_t *m, hgdo_setpoint_t *sp)
+{
+    sp->mode = HGDO_MODE_POSITION;
+    position_targets(s, m, sp);
     sp->eta_rad[0] = 0.0f;
     sp->eta_rad[1] = 0.0f;
     sp->eta_rad[2] = 0.0f;
@@ -651,7 +787,7 @@ static int32_t setpoint_from_firmware(const hgdo_adapter_t *self, const setpoint
         return kind;
     }
     if (!input_ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-        !yaw_target(self, s, m, tick, yaw)) {
+        !yaw_target_from(self, s, m, tick, self->stab.yaw_target_valid, yaw)) {
         memset(sp, 0, sizeof *sp);
         sp->mode = CORE_MODE_BAD_INPUT;
         *yaw = 0.0f;
@@ -706,6 +842,11 @@ static inline __attribute__((always_inline)) void log_applied_wrench(adapter_log
            (const char *)o + offsetof(hgdo_output_t, thrust_n), 4u * sizeof(float));
 }
 
+/* Four motor forces, copied as one struct (LDM/STM; a memcpy into control_t became a loop). */
+typedef struct {
+    float f[4];
+} motor4_t;
+
 /* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
    force mode the one the mixer applied. */
 static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
@@ -729,9 +870,7 @@ static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *
         copy3(self->logs.torque, torque);
     } else {
         control->controlMode = controlModeForce;
-        for (int i = 0; i < 4; i++) {
-            control->normalizedForces[i] = o->motor[i];
-        }
+        *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
         log_applied_wrench(&self->logs, o);
     }
 }
@@ -740,16 +879,10 @@ static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *
 static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self)
 {
     const hgdo_output_t *o = &self->stab.out;
-    self->logs.status = (int8_t)o->status;
-    self->logs.flags = (uint16_t)o->event_flags;
-    self->logs.setpoint_kind = (uint8_t)self->stab.setpoint_kind;
     if (o->status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
-    uint32_t rejected = self->param_side.rejected;
-    if (rejected != self->stab.rejected_at_last_step) {
-        log_new_rejections(self, rejected);
-    }
+    /* a rejected param write: caught up with at the step's start (published.events) */
 }
 
 /* The cycle logs, on every step. */
@@ -826,6 +959,7 @@ static void load_initial_params(hgdo_adapter_t *self)
     self->stab.out_mode = out_mode;
     publish(self, &next, out_mode);
     self->stab.applied_seq = self->published.seq;
+    self->stab.seen_events = self->published.events;
 }
 
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
@@ -838,17 +972,21 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
         load_initial_params(self);
         self->stab.params_loaded = true;
     } else {
-        apply_published_params(self); /* writes made while another controller was active */
+        catch_up_with_param_task(self, false); /* writes made while another controller was
+                                                   active */
     }
     hgdo_init(&self->stab.ctrl, &self->stab.params);
     memset(&self->stab.out, 0, sizeof self->stab.out);
     memset(&self->stab.meas, 0, sizeof self->stab.meas);
     memset(&self->stab.sp, 0, sizeof self->stab.sp);
+    memset(&self->stab.attitude_in, 0, sizeof self->stab.attitude_in);
+    memset(&self->stab.position_in, 0, sizeof self->stab.position_in);
+    self->stab.position_in.mode = HGDO_MODE_POSITION;
     self->stab.yaw_target_valid = false;
     self->stab.yaw_target_rad = 0.0f;
     self->stab.yaw_target_tick = 0u;
-    self->stab.steady_position = false;
-    memset(&self->stab.accepted_modes, 0, sizeof self->stab.accepted_modes);
+    clear_steady(&self->stab.steady);
+    self->stab.steady_commander = false;
     self->stab.setpoint_kind = HGDO_SP_OFF;
     self->stab.rejected_at_init = self->stab.rejected_at_last_step;
     self->stab.rejected_at_last_step = self->param_side.rejected;
@@ -863,52 +1001,16 @@ bool hgdo_adapter_test(const hgdo_adapter_t *self)
     return hgdo_params_check(&self->stab.params, 0, 0u) == HGDO_OK;
 }
 
-/* Modes equal, compared as 32-bit words (on the vehicle seven one-byte enums: two loads each). */
-static inline __attribute__((always_inline)) bool same_modes(const setpoint_mode_t *a,
-                                                             const setpoint_mode_t *b)
-{
-    _Static_assert(sizeof(setpoint_mode_t) >= 4u, "setpoint_mode_t: compared as words");
-    const unsigned char *pa = (const unsigned char *)a, *pb = (const unsigned char *)b;
-    uint32_t diff = 0u, wa, wb;
-    size_t i = 0u;
-    for (; i + 4u <= sizeof(setpoint_mode_t); i += 4u) {
-        memcpy(&wa, pa + i, 4u);
-        memcpy(&wb, pb + i, 4u);
-        diff |= wa ^ wb;
-    }
-    if (i < sizeof(setpoint_mode_t)) { /* the last word overlaps the one before */
-        memcpy(&wa, pa + sizeof(setpoint_mode_t) - 4u, 4u);
-        memcpy(&wb, pb + sizeof(setpoint_mode_t) - 4u, 4u);
-        diff |= wa ^ wb;
-    }
-    return diff == 0u;
-}
+/* The attitude measurement (what an inner-only tick reads) into the kept input: eta_rad and
+   gyro_radps in one copy (LDM/STM). */
+_Static_assert(offsetof(hgdo_measurement_t, gyro_radps) ==
+                   offsetof(hgdo_measurement_t, eta_rad) + 3u * sizeof(float),
+               "hgdo_measurement_t: eta_rad, then gyro_radps");
 
-/* Modes copied as 32-bit words, as same_modes reads them (on the vehicle two loads and two
-   stores, where a struct copy moves the seven bytes one by one). */
-static inline __attribute__((always_inline)) void copy_modes(setpoint_mode_t *dst,
-                                                             const setpoint_mode_t *src)
-{
-    unsigned char *pd = (unsigned char *)dst;
-    const unsigned char *ps = (const unsigned char *)src;
-    uint32_t w;
-    size_t i = 0u;
-    for (; i + 4u <= sizeof(setpoint_mode_t); i += 4u) {
-        memcpy(&w, ps + i, 4u);
-        memcpy(pd + i, &w, 4u);
-    }
-    if (i < sizeof(setpoint_mode_t)) { /* the last word overlaps the one before */
-        memcpy(&w, ps + sizeof(setpoint_mode_t) - 4u, 4u);
-        memcpy(pd + sizeof(setpoint_mode_t) - 4u, &w, 4u);
-    }
-}
-
-/* The attitude measurement (what an inner-only tick reads) into the kept input. */
 static inline __attribute__((always_inline)) void keep_attitude(adapter_t *st,
                                                                 const hgdo_measurement_t *m)
 {
-    memcpy(st->meas.eta_rad, m->eta_rad, sizeof m->eta_rad);
-    memcpy(st->meas.gyro_radps, m->gyro_radps, sizeof m->gyro_radps);
+    memcpy(st->meas.eta_rad, m->eta_rad, 6u * sizeof(float));
 }
 
 /* Convert everything and step: every tick but the steady position-mode ones. The adapter
@@ -931,7 +1033,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     st->setpoint_kind = kind;
     uint32_t reads = reads_all ? HGDO_READS_ALL : hgdo_step_reads(&st->ctrl, sp.mode, tick);
     hgdo_step(&st->ctrl, &meas, &sp, tick, &st->out);
-    st->steady_position = false;
+    clear_steady(&st->steady);
     if (st->out.status != HGDO_OK) {
         return;
     }
@@ -952,8 +1054,8 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
         st->yaw_target_valid = true;
     }
     if (kind == HGDO_SP_POSITION) {
-        st->steady_position = true;
-        copy_modes(&st->accepted_modes, &setpoint->mode);
+        set_steady(&st->steady, &setpoint->mode);
+        st->steady_commander = commander_modes(&setpoint->mode);
     }
 }
 
@@ -965,29 +1067,35 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
                                                     const state_t *state, uint32_t tick)
 {
     adapter_t *st = &self->stab;
-    hgdo_measurement_t meas;
-    if (!attitude_from_firmware(state, sensors, &meas)) {
+    /* The core reads eta_rad and gyro_radps only on this tick (hgdo_step_reads: a steady
+       position-mode tick with only the inner loop due), so only they are converted; the
+       scratch's position and velocity are never read (and never written: zero). */
+    hgdo_measurement_t *meas = &st->attitude_in;
+    if (!attitude_from_firmware(state, sensors, meas)) {
         return false;
     }
-    /* not read on this tick; copied so that the core is handed a whole measurement */
-    memcpy(meas.position_m, st->meas.position_m, sizeof meas.position_m);
-    memcpy(meas.velocity_mps, st->meas.velocity_mps, sizeof meas.velocity_mps);
-    hgdo_step(&st->ctrl, &meas, &st->sp, tick, &st->out);
+    hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
     if (st->out.status == HGDO_OK) {
-        keep_attitude(st, &meas);
+        keep_attitude(st, meas);
     } else {
-        st->steady_position = false;
+        clear_steady(&st->steady);
     }
     return true;
 }
 
-/* Output and logs of a step that read its inputs (out of line: its callers tail-call it). */
-static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
+/* Output and logs of a step that read its inputs: inline in the steady inner and outer
+   paths (no second frame), out of line (finish_step, tail-called) for the others. */
+static inline __attribute__((always_inline)) void finish_step_inline(hgdo_adapter_t *self)
 {
     control_t *control = self->step.control;
     write_control(self, control);
     update_logs(self);
     log_cycles(self, cycle_counter() - self->step.start);
+}
+
+static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
+{
+    finish_step_inline(self);
 }
 
 /*
@@ -1001,15 +1109,70 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
     const adapter_step_scratch_t *k = &self->step;
     if (!step_attitude(self, k->sensors, k->state, k->tick)) {
         step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
+        finish_step(self);
+        return;
     }
-    finish_step(self);
+    finish_step_inline(self);
 }
 
+_Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
+               "acc_t: x, y, z in a row");
+
+/* position_m, velocity_mps, acceleration_mps2 and yaw_rad: one block of floats */
+#define POSITION_TARGET_FLOATS 10u
+_Static_assert(offsetof(hgdo_setpoint_t, yaw_rad) ==
+                   offsetof(hgdo_setpoint_t, position_m) + 9u * sizeof(float) &&
+               offsetof(hgdo_setpoint_t, velocity_mps) ==
+                   offsetof(hgdo_setpoint_t, position_m) + 3u * sizeof(float) &&
+               offsetof(hgdo_setpoint_t, acceleration_mps2) ==
+                   offsetof(hgdo_setpoint_t, position_m) + 6u * sizeof(float),
+               "hgdo_setpoint_t: position, velocity, acceleration, yaw in one block");
+
+/* A steady outer tick: the setpoint's modes are those of the last tick, which the core
+   accepted in position mode (step_dispatch), so classify() gives HGDO_SP_POSITION again (it
+   reads only the modes on its way to that kind), setpoint_kind already holds it, the yaw
+   target is valid (set by that tick), stab.steady already holds these modes and the tick
+   reads everything (hgdo_reads_of). Input the adapter rejects takes step_converted's path,
+   which converts all again and hands it to the core's fault path, as before. */
 static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
 {
     const adapter_step_scratch_t *k = &self->step;
-    step_converted(self, k->setpoint, k->sensors, k->state, k->tick, true);
-    finish_step(self);
+    adapter_t *st = &self->stab;
+    const setpoint_t *s = k->setpoint;
+    uint32_t tick = k->tick;
+    hgdo_measurement_t meas;
+    hgdo_setpoint_t *sp = &st->position_in; /* its other fields: those of a position setpoint */
+    float yaw;
+    bool ok = measurement_from_firmware(k->state, k->sensors, &meas);
+    if (ok && st->steady_commander && !s->velocity_body) {
+        /* position_targets and yaw_target_from for the commander's modes (commander_modes) */
+        *(float3_t *)(void *)sp->position_m = *(const float3_t *)(const void *)&s->position.x;
+        *(float3_t *)(void *)sp->velocity_mps = *(const float3_t *)(const void *)&s->velocity.x;
+        *(float3_t *)(void *)sp->acceleration_mps2 =
+            *(const float3_t *)(const void *)&s->acceleration.x;
+        yaw = s->attitude.yaw * DEG_TO_RAD;
+    } else {
+        if (!ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
+            !yaw_target_from(self, s, &meas, tick, true, &yaw)) {
+            step_converted(self, s, k->sensors, k->state, tick, true);
+            finish_step(self);
+            return;
+        }
+        position_targets(s, &meas, sp);
+    }
+    sp->yaw_rad = yaw;
+    hgdo_step(&st->ctrl, &meas, sp, tick, &st->out);
+    if (st->out.status != HGDO_OK) {
+        clear_steady(&st->steady);
+    } else {
+        st->meas = meas;
+        /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
+           thrust_n are already these, so the targets and the yaw are copied, not all */
+        memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
+        st->yaw_target_rad = yaw;
+        st->yaw_target_tick = tick;
+    }
+    finish_step_inline(self);
 }
 
 /* Any tick that is not a steady one: convert what the core reads (hgdo_step_reads), step,
@@ -1021,14 +1184,6 @@ static __attribute__((noinline)) void step_any(hgdo_adapter_t *self)
     finish_step(self);
 }
 
-/* The rest of a steady skipped tick that sees a write the param task rejected (rare). */
-static __attribute__((noinline)) void hold_with_new_rejections(hgdo_adapter_t *self,
-                                                               uint32_t rejected)
-{
-    log_new_rejections(self, rejected);
-    log_cycles(self, cycle_counter() - self->step.start);
-}
-
 /*
  * The step after the parameter check, on the arguments in self->step. A steady position-mode
  * tick (the last one accepted, the same setpoint modes) reads less (hgdo_step_reads): the
@@ -1036,7 +1191,7 @@ static __attribute__((noinline)) void hold_with_new_rejections(hgdo_adapter_t *s
  * only; a tick that reads neither (a steady skipped tick, every other tick at the default
  * rates) is done here. Its hold writes only the flags of what hgdo_hold_unread_tick writes,
  * because st->out holds the rest already: a steady tick follows a tick the core accepted in
- * position mode (steady_position is set only then; init, a parameter apply and every rejected
+ * position mode (stab.steady is set only then; init, a parameter apply and every rejected
  * tick clear it), so st->out.status is HGDO_OK, and st->out.motor equals ctrl.last_motor bit
  * for bit (hgdo_step ends every accepted position-mode tick with the two equal: an inner tick
  * commits last_motor from the bits of out->motor, any other tick copies last_motor into
@@ -1048,16 +1203,10 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
 {
     adapter_step_scratch_t *k = &self->step;
     adapter_t *st = &self->stab;
-    if (st->steady_position && same_modes(&k->setpoint->mode, &st->accepted_modes)) {
+    if (same_modes(&k->setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
-            st->out.event_flags = 0u; /* the hold: see above */
-            self->logs.flags = 0u;
-            uint32_t rejected = self->param_side.rejected;
-            if (rejected != st->rejected_at_last_step) {
-                hold_with_new_rejections(self, rejected);
-                return;
-            }
+            st->out.event_flags = 0u; /* the hold: see above (and the flags log) */
             log_cycles(self, cycle_counter() - k->start);
             return;
         }
@@ -1073,16 +1222,47 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
     step_any(self);
 }
 
-/* A step with a newly published parameter set (or one being written): apply it if it was
-   read whole (a rejected or torn set leaves the controller as it was), then the step. */
+/* A step after the param task published a set (or is writing one) or rejected a write:
+   log the rejections, apply the set if it was read whole (a rejected or torn set leaves the
+   controller as it was), then the step. */
 static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
 {
-    apply_published_params(self);
+    catch_up_with_param_task(self, true);
     step_dispatch(self);
 }
 
-/* Every tick. The arguments go to self->step first: the out-of-line parts take them from
-   there, so the skipped tick's path keeps no argument in a register and saves none. */
+/* hgdo_reads_of(c, HGDO_MODE_POSITION, tick) on a steady tick: the last tick was a
+   position-mode tick the core accepted, so no fault is pending and an attitude command is
+   held (hgdo_step_reads: "the last tick was valid", "a position-mode tick ran since
+   init/reset/cut/off"; in hgdo_step an accepted tick ends with fault_ticks = 0, and a
+   position-mode one has run the outer loop once since init or a restart, which set
+   have_outer_cmd; the steady ticks between change neither, and every path that could
+   (a rejected tick, a parameter apply, init) clears stab.steady), and what remains of it is
+   the schedule on tick. */
+static inline __attribute__((always_inline)) uint32_t steady_reads(const hgdo_controller_t *c,
+                                                                   uint32_t tick)
+{
+    if (tick % (uint32_t)c->derived.ticks_per_inner != 0u) {
+        return HGDO_READS_MODE; /* not an inner tick, so not an outer one either */
+    }
+    return (tick % (uint32_t)c->derived.ticks_per_outer == 0u) ? HGDO_READS_ALL
+                                                                : HGDO_READS_ATTITUDE;
+}
+
+/* The step's arguments to self->step, for its out-of-line parts. */
+static inline __attribute__((always_inline)) void
+keep_args(adapter_step_scratch_t *k, control_t *control, const setpoint_t *setpoint,
+          const sensorData_t *sensors, const state_t *state)
+{
+    k->control = control;
+    k->sensors = sensors;
+    k->state = state;
+    k->setpoint = setpoint;
+}
+
+/* Every tick: step_dispatch's choice made on the arguments themselves, so that the steady
+   skipped tick (done here) stores none of them; every other path stores them to self->step
+   first (keep_args) and tail-calls its out-of-line part, which takes them from there. */
 static inline __attribute__((always_inline)) void
 adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoint,
              const sensorData_t *sensors, const state_t *state,
@@ -1090,17 +1270,35 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
 {
     uint32_t start = cycle_counter();
     adapter_step_scratch_t *k = &self->step;
-    k->control = control;
-    k->sensors = sensors;
-    k->state = state;
-    k->setpoint = setpoint;
+    adapter_t *st = &self->stab;
     k->tick = stabilizerStep;
     k->start = start; /* next to tick: one STRD */
-    if (self->published.seq != self->stab.applied_seq) {
+    if (self->published.events != st->seen_events) {
+        keep_args(k, control, setpoint, sensors, state);
         step_after_publish(self);
         return;
     }
-    step_dispatch(self);
+    if (same_modes(&setpoint->mode, &st->steady)) { /* also: the last tick was steady */
+        uint32_t reads = steady_reads(&st->ctrl, stabilizerStep);
+        if (__builtin_expect(reads == HGDO_READS_MODE, 1)) { /* laid out first */
+            st->out.event_flags = 0u; /* the hold: see step_dispatch (and the flags log) */
+            log_cycles(self, cycle_counter() - k->start);
+            return;
+        }
+        keep_args(k, control, setpoint, sensors, state);
+        if (reads == HGDO_READS_ATTITUDE) {
+            step_inner(self);
+            return;
+        }
+        if (reads == HGDO_READS_ALL) {
+            step_outer(self);
+            return;
+        }
+        step_any(self);
+        return;
+    }
+    keep_args(k, control, setpoint, sensors, state);
+    step_any(self);
 }
 
 #if !defined(__ARM_ARCH_7EM__)
@@ -1179,7 +1377,8 @@ uint32_t hgdo_adapter_nonfinite_count_of(const hgdo_adapter_t *self)
     bad += count_nonfinite(&self->param_side.tunables.eps1,
                            (sizeof(adapter_tunables_t) - offsetof(adapter_tunables_t, eps1)) /
                                sizeof(float));
-    bad += count_nonfinite(&self->logs.thrust, offsetof(adapter_logs_t, status) / sizeof(float));
+    bad += count_nonfinite(&self->logs.thrust,
+                           offsetof(adapter_logs_t, bad_input_ticks) / sizeof(float));
     return bad;
 }
 
@@ -1191,6 +1390,7 @@ uint32_t hgdo_adapter_size(void)
 void hgdo_adapter_defaults(hgdo_adapter_t *self)
 {
     memset(self, 0, sizeof *self);
+    clear_steady(&self->stab.steady);
     self->tunables = tunable_defaults;
     self->airframe = airframe_defaults;
 }
@@ -1231,7 +1431,8 @@ void hgdo_adapter_param_written(hgdo_adapter_t *self, bool preset_written)
 
 /* ---- the firmware's view: one static instance ---------------------------------------------- */
 /* Initialised in .data: the firmware reports a parameter's default from the .data image. */
-static hgdo_adapter_t firmware_adapter = {.tunables = ADAPTER_TUNABLE_DEFAULTS,
+static hgdo_adapter_t firmware_adapter = {.stab = {.steady = STEADY_NONE},
+                                          .tunables = ADAPTER_TUNABLE_DEFAULTS,
                                           .airframe = ADAPTER_AIRFRAME_DEFAULTS};
 
 hgdo_adapter_t *hgdo_adapter_instance(void)
@@ -1358,9 +1559,9 @@ LOG_ADD(LOG_FLOAT, thrust, &firmware_adapter.logs.thrust)
 LOG_ADD(LOG_FLOAT, tqx, &firmware_adapter.logs.torque[0])
 LOG_ADD(LOG_FLOAT, tqy, &firmware_adapter.logs.torque[1])
 LOG_ADD(LOG_FLOAT, tqz, &firmware_adapter.logs.torque[2])
-LOG_ADD(LOG_INT8, status, &firmware_adapter.logs.status)
-LOG_ADD(LOG_UINT8, spKind, &firmware_adapter.logs.setpoint_kind)
-LOG_ADD(LOG_UINT16, flags, &firmware_adapter.logs.flags)
+LOG_ADD(LOG_INT8, status, &firmware_adapter.stab.out.status)
+LOG_ADD(LOG_UINT8, spKind, &firmware_adapter.stab.setpoint_kind)
+LOG_ADD(LOG_UINT16, flags, &firmware_adapter.stab.out.event_flags)
 LOG_ADD(LOG_UINT32, nBadIn, &firmware_adapter.logs.bad_input_ticks)
 LOG_ADD(LOG_UINT32, nRejPar, &firmware_adapter.logs.rejected_params)
 LOG_ADD(LOG_UINT32, nUnsup, &firmware_adapter.logs.unsupported_ticks)

@@ -104,8 +104,8 @@ HGDO_INLINE void hgdo_sincosf_reduce(float x, float shifted, float *sin_out, flo
 
 /*
  * sin(x) and cos(x) for |x| <= HGDO_SINCOS_MAX_RAD (NaN in, NaN out), without the domain
- * check: only for arguments whose range the caller has enforced (hgdo_trig_of, reached only
- * after hgdo_step's input check limited the angles to HGDO_LIMIT_ANGLE_RAD = 100 rad).
+ * check: only for arguments whose range the caller has enforced (hgdo_trig_of_within: the
+ * angles within HGDO_LIMIT_ANGLE_RAD = 100 rad, checked by it or by hgdo_step's input check).
  */
 HGDO_INLINE void hgdo_sincosf_in_domain(float x, float *sin_out, float *cos_out)
 {

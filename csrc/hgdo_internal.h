@@ -145,32 +145,13 @@ typedef struct {
    normal flight is below it). */
 #define HGDO_SINCOS_K0_MAX_RAD 0.78f
 
-/* hgdo_sincosf_in_domain, its k = 0 path entered on the bit pattern of x (one integer compare
-   instead of the fmaf and its compare): that path's result for |x| <= HGDO_SINCOS_K0_MAX_RAD,
-   which is the one hgdo_sincosf_in_domain returns there; NaN takes the general call. */
-HGDO_INLINE void hgdo_sincosf_in_domain_k0_first(float x, float *sin_out, float *cos_out)
-{
-    if (hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(HGDO_SINCOS_K0_MAX_RAD)) {
-        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
-        return;
-    }
-    hgdo_sincosf_in_domain(x, sin_out, cos_out);
-}
-
-/* Called only by the inner tick, which hgdo_step reaches only after its input check limited
-   every angle to |eta| <= HGDO_LIMIT_ANGLE_RAD (100 rad, inside hgdo_sincosf's domain). */
-HGDO_INLINE void hgdo_trig_of(const float eta[3], hgdo_trig_t *t)
-{
-    hgdo_sincosf_in_domain_k0_first(eta[0], &t->sphi, &t->cphi);
-    hgdo_sincosf_in_domain_k0_first(eta[1], &t->sth, &t->cth);
-    hgdo_sincosf_in_domain_k0_first(eta[2], &t->spsi, &t->cpsi);
-}
-
-/* hgdo_sincosf_in_domain_k0_first, and *beyond |= |x| > limit (limit_bits =
-   hgdo_magnitude_bits(limit), limit >= HGDO_SINCOS_K0_MAX_RAD) or NaN, tested on the general
-   path only: the k = 0 entry's compare decides every |x| up to HGDO_SINCOS_K0_MAX_RAD. For
-   |x| beyond the limit the results are meaningless (they may lie outside hgdo_sincosf's
-   domain) and the caller must not use them. */
+/* hgdo_sincosf_in_domain with its k = 0 path entered on the bit pattern of x (one integer
+   compare instead of the fmaf and its compare): that path's result for |x| <=
+   HGDO_SINCOS_K0_MAX_RAD, which is the one hgdo_sincosf_in_domain returns there; and
+   *beyond |= |x| > limit (limit_bits = hgdo_magnitude_bits(limit), limit >=
+   HGDO_SINCOS_K0_MAX_RAD) or NaN, tested on the general path only. For |x| beyond the limit
+   the results are meaningless (they may lie outside hgdo_sincosf's domain) and the caller
+   must not use them. */
 HGDO_INLINE void hgdo_sincosf_k0_first_within(float x, uint32_t limit_bits, uint32_t *beyond,
                                               float *sin_out, float *cos_out)
 {
@@ -182,9 +163,10 @@ HGDO_INLINE void hgdo_sincosf_k0_first_within(float x, uint32_t limit_bits, uint
     hgdo_sincosf_in_domain(x, sin_out, cos_out);
 }
 
-/* hgdo_trig_of with the range check of the angles on the way: 1 if every |eta| <= limit
-   (limit_bits as above), else 0 and t must not be used. On an inner-only tick this is the
-   check of eta. */
+/* sin and cos of the three angles (hgdo_trig_t), with the range check of the angles on the
+   way: 1 if every |eta| <= limit (limit_bits as above), else 0 and t must not be used. On an
+   inner-only tick this is the check of eta; elsewhere hgdo_step's input check has already
+   limited every angle to HGDO_LIMIT_ANGLE_RAD (100 rad, inside hgdo_sincosf's domain). */
 HGDO_INLINE int hgdo_trig_of_within(const float eta[3], uint32_t limit_bits, hgdo_trig_t *t)
 {
     uint32_t beyond = 0u;

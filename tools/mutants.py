@@ -203,7 +203,7 @@ MUTANTS: List[Mutant] = [
     m("sincos_fast_path_drops_a_term", "the k = 0 path of hgdo_sincosf leaves out hz_lo of cos",
       "csrc/hgdo_fastmath.h", ": w_err - hz_lo;", ": w_err;",
       "fast_path_equals_the_general_path"),
-    m("sincos_k0_entry_bound_too_high", "hgdo_trig_of's k = 0 entry on the bit pattern also "
+    m("sincos_k0_entry_bound_too_high", "the inner tick's k = 0 entry on the bit pattern also "
       "taken for 0.78 < |x| <= 0.8, where hgdo_sincosf_in_domain reduces (k = 1 above pi/4)",
       INTERNAL, "#define HGDO_SINCOS_K0_MAX_RAD 0.78f", "#define HGDO_SINCOS_K0_MAX_RAD 0.8f",
       "k0_entry_equals_hgdo_sincosf_in_domain"),

@@ -412,10 +412,11 @@ static void fast_path_equals_the_general_path(void)
     CHECK(n.differ == 0u);
 }
 
-/* hgdo_trig_of's entry (hgdo_sincosf_in_domain_k0_first): the k = 0 path is the one
-   hgdo_sincosf_in_domain takes up to HGDO_SINCOS_K0_MAX_RAD (the shifted sum is the shift at
-   the bound, and |x| 2/pi grows with |x|), and the entry returns its bits: on every 97th pattern
-   up to 1.0 and on every pattern near the bound, both signs, and for NaN. */
+/* The inner tick's entry (hgdo_sincosf_k0_first_within, as hgdo_trig_of_within calls it):
+   the k = 0 path is the one hgdo_sincosf_in_domain takes up to HGDO_SINCOS_K0_MAX_RAD (the
+   shifted sum is the shift at the bound, and |x| 2/pi grows with |x|), and the entry returns
+   its bits without flagging the angle: on every 97th pattern up to 1.0 and on every pattern
+   near the bound, both signs; NaN and an angle past the limit are flagged. */
 static void k0_entry_equals_hgdo_sincosf_in_domain(void)
 {
     const uint32_t shift_bits = hgdo_float_bits(HGDO_ROUND_SHIFT_F);
@@ -425,6 +426,8 @@ static void k0_entry_equals_hgdo_sincosf_in_domain(void)
               shift_bits);
     }
     const uint32_t edge = hgdo_float_bits(HGDO_SINCOS_K0_MAX_RAD);
+    const float limit = 100.0f; /* hgdo_controller.c's HGDO_LIMIT_ANGLE_RAD */
+    const uint32_t limit_bits = hgdo_magnitude_bits(limit);
     uint64_t n = 0, differ = 0;
     for (uint64_t u = 0; u <= hgdo_float_bits(1.0f); u++) {
         if (u % 97u != 0u && (u + 100000u < edge || u > edge + 100000u)) {
@@ -432,18 +435,24 @@ static void k0_entry_equals_hgdo_sincosf_in_domain(void)
         }
         for (uint32_t sign = 0; sign < 2u; sign++) {
             float x = from_bits((uint32_t)u | (sign << 31)), s1, c1, s2, c2;
-            hgdo_sincosf_in_domain_k0_first(x, &s1, &c1);
+            uint32_t beyond = 0u;
+            hgdo_sincosf_k0_first_within(x, limit_bits, &beyond, &s1, &c1);
             hgdo_sincosf_in_domain(x, &s2, &c2);
             n++;
             differ += hgdo_float_bits(s1) != hgdo_float_bits(s2) ||
-                      hgdo_float_bits(c1) != hgdo_float_bits(c2);
+                      hgdo_float_bits(c1) != hgdo_float_bits(c2) || beyond != 0u;
         }
     }
     float s, c;
-    hgdo_sincosf_in_domain_k0_first(NAN, &s, &c);
+    uint32_t nan_beyond = 0u, past_limit = 0u;
+    hgdo_sincosf_k0_first_within(NAN, limit_bits, &nan_beyond, &s, &c);
+    float s_far, c_far;
+    hgdo_sincosf_k0_first_within(nextafterf(limit, INFINITY), limit_bits,
+                                 &past_limit, &s_far, &c_far);
     printf("k = 0 entry on the bit pattern: %llu of %llu arguments differ\n",
            (unsigned long long)differ, (unsigned long long)n);
     CHECK(differ == 0u && n > 20000000u && s != s && c != c);
+    CHECK(nan_beyond == 1u && past_limit == 1u);
 }
 
 static void wrap_fast_path_equals_the_formula(void)

@@ -147,7 +147,10 @@ def test_bench_counts_the_stock_controllers_beside_hgdo(tmp_path, capsys):
                     "mean_insns_per_tick", "stack_bytes", "full_tick_cycles_hi",
                     "mean_cycles_per_tick_hi"):
             assert key in report[row], (row, key)
-    # the adapter only adds work: as flown costs more than the core alone on every tick kind
-    for key in ("full_tick_insns", "skipped_tick_insns", "mean_insns_per_tick"):
+    # as flown includes the core: more than hgdo_step alone on every tick that runs a loop
+    # (a skipped tick is the exception: the adapter holds it inline without calling
+    # hgdo_step, hgdo_hold_unread_tick, so it may cost less than the core's own skipped tick)
+    for key in ("full_tick_insns", "inner_tick_insns", "mean_insns_per_tick"):
         assert report["as_flown"][key] > report["core"][key], key
+    assert report["as_flown"]["skipped_tick_insns"] > 0
     assert report["stock"]["firmware_commit"] != "unknown"

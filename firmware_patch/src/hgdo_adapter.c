@@ -847,13 +847,13 @@ typedef struct {
     float f[4];
 } motor4_t;
 
-/* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
-   force mode the one the mixer applied. */
-static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
-                                                                control_t *control)
+/* control_t and the logged wrench in force/torque mode: what was sent (out of line and cold,
+   so that the default force mode is the fall-through of every step). */
+static __attribute__((noinline, cold)) void write_control_torque(hgdo_adapter_t *self,
+                                                                 control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
-    if (self->stab.out_mode == HGDO_OUT_FORCE_TORQUE) {
+    {
         /* the wrench our mixer applied: the firmware's identical X allocation then gives the
            same motor forces. It follows the core's schedule: held while the core holds, zero
            once it cuts (and never a non-finite value). */
@@ -868,18 +868,31 @@ static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *
         control->torqueZ = torque[2];
         self->logs.thrust = thrust;
         copy3(self->logs.torque, torque);
-    } else {
-        control->controlMode = controlModeForce;
-        *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
-        log_applied_wrench(&self->logs, o);
     }
 }
 
-/* The other logs of a step that read its inputs. */
-static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self)
+/* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
+   force mode the one the mixer applied. */
+static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
+                                                                control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
-    if (o->status != HGDO_OK) {
+    if (self->stab.out_mode != HGDO_OUT_FORCE_TORQUE) {
+        control->controlMode = controlModeForce;
+        *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
+        log_applied_wrench(&self->logs, o);
+    } else {
+        write_control_torque(self, control);
+    }
+}
+
+/* The other logs of a step that read its inputs; status: stab.out.status (passed in: the
+   caller has it in a register, and the stores to control_t, which the compiler cannot tell
+   apart from the instance, would make it reload it). */
+static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self,
+                                                              int32_t status)
+{
+    if (status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
     /* a rejected param write: caught up with at the step's start (published.events) */
@@ -1064,7 +1077,8 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
    then converts everything, which hands the bad input to the core's fault path. */
 static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *self,
                                                     const sensorData_t *sensors,
-                                                    const state_t *state, uint32_t tick)
+                                                    const state_t *state, uint32_t tick,
+                                                    int32_t *status)
 {
     adapter_t *st = &self->stab;
     /* The core reads eta_rad and gyro_radps only on this tick (hgdo_step_reads: a steady
@@ -1075,7 +1089,8 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
         return false;
     }
     hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
-    if (st->out.status == HGDO_OK) {
+    *status = st->out.status;
+    if (__builtin_expect(*status == HGDO_OK, 1)) {
         keep_attitude(st, meas);
     } else {
         clear_steady(&st->steady);
@@ -1085,17 +1100,18 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
 
 /* Output and logs of a step that read its inputs: inline in the steady inner and outer
    paths (no second frame), out of line (finish_step, tail-called) for the others. */
-static inline __attribute__((always_inline)) void finish_step_inline(hgdo_adapter_t *self)
+static inline __attribute__((always_inline)) void finish_step_inline(hgdo_adapter_t *self,
+                                                                     int32_t status)
 {
     control_t *control = self->step.control;
     write_control(self, control);
-    update_logs(self);
+    update_logs(self, status);
     log_cycles(self, cycle_counter() - self->step.start);
 }
 
 static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 {
-    finish_step_inline(self);
+    finish_step_inline(self, self->stab.out.status);
 }
 
 /*
@@ -1107,12 +1123,13 @@ static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
 {
     const adapter_step_scratch_t *k = &self->step;
-    if (!step_attitude(self, k->sensors, k->state, k->tick)) {
+    int32_t status;
+    if (!step_attitude(self, k->sensors, k->state, k->tick, &status)) {
         step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
         finish_step(self);
         return;
     }
-    finish_step_inline(self);
+    finish_step_inline(self, status);
 }
 
 _Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
@@ -1144,7 +1161,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     hgdo_setpoint_t *sp = &st->position_in; /* its other fields: those of a position setpoint */
     float yaw;
     bool ok = measurement_from_firmware(k->state, k->sensors, &meas);
-    if (ok && st->steady_commander && !s->velocity_body) {
+    if (__builtin_expect(ok && st->steady_commander && !s->velocity_body, 1)) {
         /* position_targets and yaw_target_from for the commander's modes (commander_modes) */
         *(float3_t *)(void *)sp->position_m = *(const float3_t *)(const void *)&s->position.x;
         *(float3_t *)(void *)sp->velocity_mps = *(const float3_t *)(const void *)&s->velocity.x;
@@ -1162,7 +1179,8 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     }
     sp->yaw_rad = yaw;
     hgdo_step(&st->ctrl, &meas, sp, tick, &st->out);
-    if (st->out.status != HGDO_OK) {
+    int32_t status = st->out.status;
+    if (__builtin_expect(status != HGDO_OK, 0)) {
         clear_steady(&st->steady);
     } else {
         st->meas = meas;
@@ -1172,7 +1190,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
         st->yaw_target_rad = yaw;
         st->yaw_target_tick = tick;
     }
-    finish_step_inline(self);
+    finish_step_inline(self, status);
 }
 
 /* Any tick that is not a steady one: convert what the core reads (hgdo_step_reads), step,

@@ -1145,6 +1145,24 @@ _Static_assert(offsetof(hgdo_setpoint_t, yaw_rad) ==
                    offsetof(hgdo_setpoint_t, position_m) + 6u * sizeof(float),
                "hgdo_setpoint_t: position, velocity, acceleration, yaw in one block");
 
+/* A steady outer tick's targets and yaw (into stab.position_in) for any modes but the
+   commander's; false, with nothing written, if the setpoint is bad (step_outer). Out of line
+   and cold, so that the commander's path is step_outer's fall-through. */
+static __attribute__((noinline, cold)) bool outer_targets(hgdo_adapter_t *self,
+                                                          const setpoint_t *s,
+                                                          const hgdo_measurement_t *meas,
+                                                          uint32_t tick)
+{
+    float yaw;
+    if ((s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
+        !yaw_target_from(self, s, meas, tick, true, &yaw)) {
+        return false;
+    }
+    position_targets(s, meas, &self->stab.position_in);
+    self->stab.position_in.yaw_rad = yaw;
+    return true;
+}
+
 /* A steady outer tick: the setpoint's modes are those of the last tick, which the core
    accepted in position mode (step_dispatch), so classify() gives HGDO_SP_POSITION again (it
    reads only the modes on its way to that kind), setpoint_kind already holds it, the yaw
@@ -1159,7 +1177,6 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     uint32_t tick = k->tick;
     hgdo_measurement_t meas;
     hgdo_setpoint_t *sp = &st->position_in; /* its other fields: those of a position setpoint */
-    float yaw;
     bool ok = measurement_from_firmware(k->state, k->sensors, &meas);
     if (__builtin_expect(ok && st->steady_commander && !s->velocity_body, 1)) {
         /* position_targets and yaw_target_from for the commander's modes (commander_modes) */
@@ -1167,17 +1184,12 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
         *(float3_t *)(void *)sp->velocity_mps = *(const float3_t *)(const void *)&s->velocity.x;
         *(float3_t *)(void *)sp->acceleration_mps2 =
             *(const float3_t *)(const void *)&s->acceleration.x;
-        yaw = s->attitude.yaw * DEG_TO_RAD;
-    } else {
-        if (!ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-            !yaw_target_from(self, s, &meas, tick, true, &yaw)) {
-            step_converted(self, s, k->sensors, k->state, tick, true);
-            finish_step(self);
-            return;
-        }
-        position_targets(s, &meas, sp);
+        sp->yaw_rad = s->attitude.yaw * DEG_TO_RAD;
+    } else if (!ok || !outer_targets(self, s, &meas, tick)) {
+        step_converted(self, s, k->sensors, k->state, tick, true);
+        finish_step(self);
+        return;
     }
-    sp->yaw_rad = yaw;
     hgdo_step(&st->ctrl, &meas, sp, tick, &st->out);
     int32_t status = st->out.status;
     if (__builtin_expect(status != HGDO_OK, 0)) {
@@ -1187,7 +1199,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
         /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
            thrust_n are already these, so the targets and the yaw are copied, not all */
         memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
-        st->yaw_target_rad = yaw;
+        st->yaw_target_rad = sp->yaw_rad;
         st->yaw_target_tick = tick;
     }
     finish_step_inline(self, status);

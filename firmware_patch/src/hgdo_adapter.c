@@ -1077,8 +1077,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
    then converts everything, which hands the bad input to the core's fault path. */
 static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *self,
                                                     const sensorData_t *sensors,
-                                                    const state_t *state, uint32_t tick,
-                                                    int32_t *status)
+                                                    const state_t *state, uint32_t tick)
 {
     adapter_t *st = &self->stab;
     /* The core reads eta_rad and gyro_radps only on this tick (hgdo_step_reads: a steady
@@ -1089,29 +1088,31 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
         return false;
     }
     hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
-    *status = st->out.status;
-    if (__builtin_expect(*status == HGDO_OK, 1)) {
+    int32_t status = st->out.status;
+    if (__builtin_expect(status == HGDO_OK, 1)) {
         keep_attitude(st, meas);
     } else {
         clear_steady(&st->steady);
+        update_logs(self, status); /* here, not after the output: one test of the status */
     }
     return true;
 }
 
 /* Output and logs of a step that read its inputs: inline in the steady inner and outer
    paths (no second frame), out of line (finish_step, tail-called) for the others. */
-static inline __attribute__((always_inline)) void finish_step_inline(hgdo_adapter_t *self,
-                                                                     int32_t status)
+static inline __attribute__((always_inline)) void finish_output(hgdo_adapter_t *self)
 {
     control_t *control = self->step.control;
     write_control(self, control);
-    update_logs(self, status);
     log_cycles(self, cycle_counter() - self->step.start);
 }
 
+/* The steady paths count a rejected tick (update_logs) where they test its status, then
+   finish_output; the others tail-call finish_step. */
 static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 {
-    finish_step_inline(self, self->stab.out.status);
+    update_logs(self, self->stab.out.status);
+    finish_output(self);
 }
 
 /*
@@ -1123,13 +1124,12 @@ static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
 {
     const adapter_step_scratch_t *k = &self->step;
-    int32_t status;
-    if (!step_attitude(self, k->sensors, k->state, k->tick, &status)) {
+    if (!step_attitude(self, k->sensors, k->state, k->tick)) {
         step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
         finish_step(self);
         return;
     }
-    finish_step_inline(self, status);
+    finish_output(self);
 }
 
 _Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
@@ -1194,6 +1194,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     int32_t status = st->out.status;
     if (__builtin_expect(status != HGDO_OK, 0)) {
         clear_steady(&st->steady);
+        update_logs(self, status);
     } else {
         st->meas = meas;
         /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
@@ -1202,7 +1203,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
         st->yaw_target_rad = sp->yaw_rad;
         st->yaw_target_tick = tick;
     }
-    finish_step_inline(self, status);
+    finish_output(self);
 }
 
 /* Any tick that is not a steady one: convert what the core reads (hgdo_step_reads), step,

@@ -847,13 +847,13 @@ typedef struct {
     float f[4];
 } motor4_t;
 
-/* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
-   force mode the one the mixer applied. */
-static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
-                                                                control_t *control)
+/* control_t and the logged wrench in force/torque mode: what was sent (out of line and cold,
+   so that the default force mode is the fall-through of every step). */
+static __attribute__((noinline, cold)) void write_control_torque(hgdo_adapter_t *self,
+                                                                 control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
-    if (self->stab.out_mode == HGDO_OUT_FORCE_TORQUE) {
+    {
         /* the wrench our mixer applied: the firmware's identical X allocation then gives the
            same motor forces. It follows the core's schedule: held while the core holds, zero
            once it cuts (and never a non-finite value). */
@@ -868,18 +868,31 @@ static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *
         control->torqueZ = torque[2];
         self->logs.thrust = thrust;
         copy3(self->logs.torque, torque);
-    } else {
-        control->controlMode = controlModeForce;
-        *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
-        log_applied_wrench(&self->logs, o);
     }
 }
 
-/* The other logs of a step that read its inputs. */
-static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self)
+/* control_t from the output, and the logged wrench: in force/torque mode what was sent, in
+   force mode the one the mixer applied. */
+static inline __attribute__((always_inline)) void write_control(hgdo_adapter_t *self,
+                                                                control_t *control)
 {
     const hgdo_output_t *o = &self->stab.out;
-    if (o->status != HGDO_OK) {
+    if (self->stab.out_mode != HGDO_OUT_FORCE_TORQUE) {
+        control->controlMode = controlModeForce;
+        *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
+        log_applied_wrench(&self->logs, o);
+    } else {
+        write_control_torque(self, control);
+    }
+}
+
+/* The other logs of a step that read its inputs; status: stab.out.status (passed in: the
+   caller has it in a register, and the stores to control_t, which the compiler cannot tell
+   apart from the instance, would make it reload it). */
+static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *self,
+                                                              int32_t status)
+{
+    if (status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
     /* a rejected param write: caught up with at the step's start (published.events) */
@@ -1075,27 +1088,31 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
         return false;
     }
     hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
-    if (st->out.status == HGDO_OK) {
+    int32_t status = st->out.status;
+    if (__builtin_expect(status == HGDO_OK, 1)) {
         keep_attitude(st, meas);
     } else {
         clear_steady(&st->steady);
+        update_logs(self, status); /* here, not after the output: one test of the status */
     }
     return true;
 }
 
 /* Output and logs of a step that read its inputs: inline in the steady inner and outer
    paths (no second frame), out of line (finish_step, tail-called) for the others. */
-static inline __attribute__((always_inline)) void finish_step_inline(hgdo_adapter_t *self)
+static inline __attribute__((always_inline)) void finish_output(hgdo_adapter_t *self)
 {
     control_t *control = self->step.control;
     write_control(self, control);
-    update_logs(self);
     log_cycles(self, cycle_counter() - self->step.start);
 }
 
+/* The steady paths count a rejected tick (update_logs) where they test its status, then
+   finish_output; the others tail-call finish_step. */
 static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 {
-    finish_step_inline(self);
+    update_logs(self, self->stab.out.status);
+    finish_output(self);
 }
 
 /*
@@ -1112,7 +1129,7 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
         finish_step(self);
         return;
     }
-    finish_step_inline(self);
+    finish_output(self);
 }
 
 _Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
@@ -1128,6 +1145,24 @@ _Static_assert(offsetof(hgdo_setpoint_t, yaw_rad) ==
                    offsetof(hgdo_setpoint_t, position_m) + 6u * sizeof(float),
                "hgdo_setpoint_t: position, velocity, acceleration, yaw in one block");
 
+/* A steady outer tick's targets and yaw (into stab.position_in) for any modes but the
+   commander's; false, with nothing written, if the setpoint is bad (step_outer). Out of line
+   and cold, so that the commander's path is step_outer's fall-through. */
+static __attribute__((noinline, cold)) bool outer_targets(hgdo_adapter_t *self,
+                                                          const setpoint_t *s,
+                                                          const hgdo_measurement_t *meas,
+                                                          uint32_t tick)
+{
+    float yaw;
+    if ((s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
+        !yaw_target_from(self, s, meas, tick, true, &yaw)) {
+        return false;
+    }
+    position_targets(s, meas, &self->stab.position_in);
+    self->stab.position_in.yaw_rad = yaw;
+    return true;
+}
+
 /* A steady outer tick: the setpoint's modes are those of the last tick, which the core
    accepted in position mode (step_dispatch), so classify() gives HGDO_SP_POSITION again (it
    reads only the modes on its way to that kind), setpoint_kind already holds it, the yaw
@@ -1142,37 +1177,33 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     uint32_t tick = k->tick;
     hgdo_measurement_t meas;
     hgdo_setpoint_t *sp = &st->position_in; /* its other fields: those of a position setpoint */
-    float yaw;
     bool ok = measurement_from_firmware(k->state, k->sensors, &meas);
-    if (ok && st->steady_commander && !s->velocity_body) {
+    if (__builtin_expect(ok && st->steady_commander && !s->velocity_body, 1)) {
         /* position_targets and yaw_target_from for the commander's modes (commander_modes) */
         *(float3_t *)(void *)sp->position_m = *(const float3_t *)(const void *)&s->position.x;
         *(float3_t *)(void *)sp->velocity_mps = *(const float3_t *)(const void *)&s->velocity.x;
         *(float3_t *)(void *)sp->acceleration_mps2 =
             *(const float3_t *)(const void *)&s->acceleration.x;
-        yaw = s->attitude.yaw * DEG_TO_RAD;
-    } else {
-        if (!ok || (s->mode.quat == modeAbs && !quaternion_valid(&s->attitudeQuaternion)) ||
-            !yaw_target_from(self, s, &meas, tick, true, &yaw)) {
-            step_converted(self, s, k->sensors, k->state, tick, true);
-            finish_step(self);
-            return;
-        }
-        position_targets(s, &meas, sp);
+        sp->yaw_rad = s->attitude.yaw * DEG_TO_RAD;
+    } else if (!ok || !outer_targets(self, s, &meas, tick)) {
+        step_converted(self, s, k->sensors, k->state, tick, true);
+        finish_step(self);
+        return;
     }
-    sp->yaw_rad = yaw;
     hgdo_step(&st->ctrl, &meas, sp, tick, &st->out);
-    if (st->out.status != HGDO_OK) {
+    int32_t status = st->out.status;
+    if (__builtin_expect(status != HGDO_OK, 0)) {
         clear_steady(&st->steady);
+        update_logs(self, status);
     } else {
         st->meas = meas;
         /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
            thrust_n are already these, so the targets and the yaw are copied, not all */
         memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
-        st->yaw_target_rad = yaw;
+        st->yaw_target_rad = sp->yaw_rad;
         st->yaw_target_tick = tick;
     }
-    finish_step_inline(self);
+    finish_output(self);
 }
 
 /* Any tick that is not a steady one: convert what the core reads (hgdo_step_reads), step,

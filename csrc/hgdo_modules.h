@@ -12,6 +12,13 @@
 
 #include "hgdo_internal.h"
 
+/* hgdo_smc_position for hgdo_step's outer tick (hgdo_smc.c): the same outputs into out, and
+   the held command (c->eta_cmd_rad, c->thrust_cmd_n) written directly; only after hgdo_step's
+   input check (|yaw| <= 100 rad). */
+uint32_t hgdo_smc_position_step(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
+                                hgdo_output_t *out);
+
 /* The common case of hgdo_observer_update: an HGDO (also computed, for the logs, when the law
    ignores it: observer OFF) with a sample before and no resync, dhat+ = a dhat + b w +
    c (x+ - x) (SPEC 3). 1 if it was this case, else 0 and o is unchanged. */

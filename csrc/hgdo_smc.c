@@ -30,9 +30,13 @@ static __attribute__((noinline)) float hgdo_cos_of_atan2(float theta)
     return c;
 }
 
-uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t *m,
-                           const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
-                           hgdo_output_t *out)
+/* The body of hgdo_smc_position; from the step (in_step), also the held command into c
+   (eta_cmd_rad, thrust_cmd_n) and the yaw's sin/cos without the domain check (hgdo_step's
+   input check has limited |yaw| to 100 rad, inside hgdo_sincosf's domain: the same bits). */
+HGDO_INLINE uint32_t hgdo_smc_position_body(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                            const hgdo_setpoint_t *sp,
+                                            const float dhat1_mps2[3], hgdo_output_t *out,
+                                            int in_step)
 {
     const hgdo_params_t *p = &c->params;
     const hgdo_derived_t *d = &c->derived;
@@ -88,10 +92,17 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
         out->u1_mps2[i] = u[i];
     }
     out->thrust_cmd_n = thrust;
+    if (in_step) {
+        c->thrust_cmd_n = thrust;
+    }
     /* 3. eq:u3 with atan2: theta_d, then phi_d */
     const float yaw = sp->yaw_rad;
     float spsi, cpsi;
-    hgdo_sincosf(yaw, &spsi, &cpsi);
+    if (in_step) {
+        hgdo_sincosf_in_domain(yaw, &spsi, &cpsi);
+    } else {
+        hgdo_sincosf(yaw, &spsi, &cpsi);
+    }
     /* hgdo_atan2f_positive_x twice with its tests written out (keep them the same as there):
        x's (0 < uz < Inf, on the pattern) made once for both, y's (finite) per call */
     const float uz = u[2];
@@ -112,8 +123,30 @@ uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t 
     }
     out->eta_cmd_rad[0] = phi_d;
     out->eta_cmd_rad[1] = theta_d;
-    out->eta_cmd_rad[2] = hgdo_wrap_pi(yaw);
+    const float yaw_cmd = hgdo_wrap_pi(yaw);
+    out->eta_cmd_rad[2] = yaw_cmd;
+    if (in_step) {
+        c->eta_cmd_rad[0] = phi_d;
+        c->eta_cmd_rad[1] = theta_d;
+        c->eta_cmd_rad[2] = yaw_cmd;
+    }
     return flags;
+}
+
+uint32_t hgdo_smc_position(const hgdo_controller_t *c, const hgdo_measurement_t *m,
+                           const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
+                           hgdo_output_t *out)
+{
+    /* in_step = 0: c is only read (the cast drops const for the shared body, which writes
+       through c only when in_step) */
+    return hgdo_smc_position_body((hgdo_controller_t *)c, m, sp, dhat1_mps2, out, 0);
+}
+
+uint32_t hgdo_smc_position_step(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                const hgdo_setpoint_t *sp, const float dhat1_mps2[3],
+                                hgdo_output_t *out)
+{
+    return hgdo_smc_position_body(c, m, sp, dhat1_mps2, out, 1);
 }
 
 void hgdo_smc_attitude(const hgdo_controller_t *c, const float eta_rad[3],

@@ -767,10 +767,12 @@ HGDO_INLINE uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float d
         *used = hgdo_zero3;
         return 0u;
     }
+    /* the element test first (the operands of || swapped, no side effects): the common case,
+       every element within the limit, decides without the float compare */
     const uint32_t limit_bits = hgdo_magnitude_bits(limit);
-    if (!(limit > 0.0f) || (hgdo_magnitude_bits(dhat[0]) <= limit_bits &&
-                            hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
-                            hgdo_magnitude_bits(dhat[2]) <= limit_bits)) {
+    if ((hgdo_magnitude_bits(dhat[0]) <= limit_bits && hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
+         hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
+        !(limit > 0.0f)) {
         *used = dhat;
         return 0u;
     }

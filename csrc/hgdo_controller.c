@@ -851,7 +851,7 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     const float *dhat_law;
     uint32_t flags =
         hgdo_law_estimate(c, out->dhat1_mps2, c->params.dhat1_limit_mps2, clamped, &dhat_law);
-    flags |= hgdo_smc_position_step(c, m, sp, dhat_law, out); /* c's held command too */
+    flags |= hgdo_smc_position_body(c, m, sp, dhat_law, out, 1); /* c's held command too */
     c->have_outer_cmd = 1;
     return flags | HGDO_FLAG_OUTER_RAN;
 }

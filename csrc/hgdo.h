@@ -29,7 +29,7 @@ extern "C" {
 /* HGDO_CDEF_BEGIN */
 
 /* Layout version: bump whenever a public struct changes (checked by the bindings). */
-enum { HGDO_LAYOUT_VERSION = 6 };
+enum { HGDO_LAYOUT_VERSION = 7 };
 
 /** Status codes returned by every function (0 = success, negative = error). */
 enum {
@@ -267,6 +267,10 @@ typedef struct {
     float lag_mean;               /**< motor model: interval mean weight tau/dt (1 - lag_end) */
     int32_t ticks_per_outer;      /**< tick_rate/outer_rate */
     int32_t ticks_per_inner;      /**< tick_rate/inner_rate */
+    float ref_two_wn;             /**< 2 wn of the reference filter [rad/s] (exact) */
+    uint32_t dhat1_law_bits;      /**< hgdo_magnitude_bits(dhat1_limit_mps2): the pattern
+                                       doubled, the law's clamp test */
+    uint32_t dhat2_law_bits;      /**< the same of dhat2_limit_radps2 */
 } hgdo_derived_t;
 
 /** One controller instance: parameters, derived coefficients and all mutable state. */

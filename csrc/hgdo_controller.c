@@ -415,6 +415,10 @@ static int32_t hgdo_derive(const hgdo_params_t *p, hgdo_derived_t *d)
     }
     d->ticks_per_outer = p->tick_rate_hz / p->outer_rate_hz;
     d->ticks_per_inner = p->tick_rate_hz / p->inner_rate_hz;
+    /* per-tick constants of the step, the same bits as computed there: 2 wn is exact */
+    d->ref_two_wn = 2.0f * d->ref.wn;
+    d->dhat1_law_bits = hgdo_magnitude_bits(p->dhat1_limit_mps2);
+    d->dhat2_law_bits = hgdo_magnitude_bits(p->dhat2_limit_radps2);
     return HGDO_OK;
 }
 
@@ -761,15 +765,16 @@ static uint32_t hgdo_law_clamp(const float dhat[3], float limit, float clamped[3
    |dhat[i]| <= limit on the bit patterns (hgdo_magnitude_bits), false for NaN, which then
    goes through the clamp as before (it leaves a NaN as it is). */
 HGDO_INLINE uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float dhat[3],
-                                       float limit, float scratch[3], const float **used)
+                                       float limit, uint32_t limit_bits, float scratch[3],
+                                       const float **used)
 {
     if (c->params.observer == HGDO_OBSERVER_OFF) {
         *used = hgdo_zero3;
         return 0u;
     }
-    /* the element test first (the operands of || swapped, no side effects): the common case,
+    /* limit_bits = hgdo_magnitude_bits(limit), derived (hgdo_derived_t.dhat1_law_bits). The
+       element test first (the operands of || swapped, no side effects): the common case,
        every element within the limit, decides without the float compare */
-    const uint32_t limit_bits = hgdo_magnitude_bits(limit);
     if ((hgdo_magnitude_bits(dhat[0]) <= limit_bits && hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
          hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
         !(limit > 0.0f)) {
@@ -783,7 +788,7 @@ HGDO_INLINE uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float d
 /* hgdo_law_estimate by value, for the inner tick: the estimate the law uses into used (zero,
    dhat, or dhat clamped), every value in locals. */
 HGDO_INLINE uint32_t hgdo_law_estimate_to(const hgdo_controller_t *c, const float dhat[3],
-                                          float limit, float used[3])
+                                          float limit, uint32_t limit_bits, float used[3])
 {
     if (c->params.observer == HGDO_OBSERVER_OFF) {
         HGDO_UNROLL
@@ -792,9 +797,7 @@ HGDO_INLINE uint32_t hgdo_law_estimate_to(const hgdo_controller_t *c, const floa
         }
         return 0u;
     }
-    /* hgdo_law_estimate's test with its operands swapped (no side effects): the common case,
-       every element within the limit, decides without the float compare */
-    const uint32_t limit_bits = hgdo_magnitude_bits(limit);
+    /* hgdo_law_estimate's test, limit_bits derived the same way (dhat2_law_bits) */
     if ((hgdo_magnitude_bits(dhat[0]) <= limit_bits && hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
          hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
         !(limit > 0.0f)) {
@@ -850,7 +853,8 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
     float clamped[3];
     const float *dhat_law;
     uint32_t flags =
-        hgdo_law_estimate(c, out->dhat1_mps2, c->params.dhat1_limit_mps2, clamped, &dhat_law);
+        hgdo_law_estimate(c, out->dhat1_mps2, c->params.dhat1_limit_mps2,
+                          d->dhat1_law_bits, clamped, &dhat_law);
     flags |= hgdo_smc_position_body(c, m, sp, dhat_law, out, 1); /* c's held command too */
     c->have_outer_cmd = 1;
     return flags | HGDO_FLAG_OUTER_RAN;
@@ -990,7 +994,8 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
     }
 
     float ref[3], ref_dot[3], ref_ddot[3];
-    hgdo_ref_step_inline(&c->ref, &d->ref, c->eta_cmd_rad, ref, ref_dot, ref_ddot);
+    hgdo_ref_step_inline(&c->ref, &d->ref, d->ref_two_wn, c->eta_cmd_rad, ref, ref_dot,
+                         ref_ddot);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->eta_ref_rad[i] = ref[i];
@@ -999,7 +1004,8 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
     }
 
     float dhat_law[3];
-    uint32_t flags = hgdo_law_estimate_to(c, dhat, p->dhat2_limit_radps2, dhat_law);
+    uint32_t flags =
+        hgdo_law_estimate_to(c, dhat, p->dhat2_limit_radps2, d->dhat2_law_bits, dhat_law);
     float s2[3];
     float torque_cmd[3];
     hgdo_smc_attitude_to(c, eta, eta_dot, ref, ref_dot, ref_ddot, dhat_law, s2, torque_cmd);

@@ -67,14 +67,15 @@ HGDO_INLINE void hgdo_euler_rates_inline(const hgdo_trig_t *t, const float gyro_
     eta_dot[2] = yaw_part;
 }
 
-/* Reference filter step (SPEC 4), hgdo_ref_step; the derivation is in hgdo_observer.c. */
+/* Reference filter step (SPEC 4), hgdo_ref_step; the derivation is in hgdo_observer.c.
+   two_wn_in is 2 k->wn (exact; the step passes hgdo_derived_t.ref_two_wn). */
 HGDO_INLINE void hgdo_ref_step_inline(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k,
-                                      const float cmd[3], float value[3], float rate[3],
-                                      float accel[3])
+                                      float two_wn_in, const float cmd[3], float value[3],
+                                      float rate[3], float accel[3])
 {
     /* coefficients in locals: the stores below may alias k as far as the compiler knows */
     const float phi11 = k->phi11, phi12 = k->phi12, phi21 = k->phi21, phi22 = k->phi22;
-    const float wn_sq = k->wn_sq, two_wn = 2.0f * k->wn;
+    const float wn_sq = k->wn_sq, two_wn = two_wn_in;
     float c[3] = {cmd[0], cmd[1], cmd[2]};
     float v[3], r[3]; /* r_f and r_f' after the step, kept in registers */
     if (!f->initialised) {

@@ -201,5 +201,5 @@ int32_t hgdo_ref_coef(hgdo_ref_coef_t *k, float wn_radps, float dt_s)
 void hgdo_ref_step(hgdo_ref_filter_t *f, const hgdo_ref_coef_t *k, const float cmd[3],
                    float value[3], float rate[3], float accel[3])
 {
-    hgdo_ref_step_inline(f, k, cmd, value, rate, accel);
+    hgdo_ref_step_inline(f, k, 2.0f * k->wn, cmd, value, rate, accel);
 }

@@ -247,6 +247,18 @@ MUTANTS: List[Mutant] = [
       INTERNAL, "    *beyond |= hgdo_magnitude_bits(x) > limit_bits;\n",
       "    (void)limit_bits;\n    (void)beyond;\n",
       "test_lockstep_against_c_core_on_synthetic_flight"),
+    # ---- per-tick constants derived once (issue 12, fourth round) ----
+    m("law_no_clamp_clamps_to_zero", "dhat2_limit 0 (no clamp) clamps the attitude law's "
+      "estimate to 0 (the no-clamp operand of the estimate test dropped)",
+      CTRL, """         hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
+        !(limit > 0.0f)) {
+        HGDO_UNROLL""",
+      """         hgdo_magnitude_bits(dhat[2]) <= limit_bits)) {
+        HGDO_UNROLL""",
+      "test_lockstep_against_c_core_on_synthetic_flight"),
+    m("ref_two_wn_is_wn", "the reference filter's derived 2 wn is wn",
+      CTRL, "d->ref_two_wn = 2.0f * d->ref.wn;", "d->ref_two_wn = d->ref.wn;",
+      "test_lockstep_against_c_core_on_synthetic_flight"),
     m("adapter_keeps_what_the_core_did_not_read", "the adapter keeps a converted setpoint and "
       "state the core did not read (a position setpoint of new modes off the outer grid)",
       ADAPTER, "    if (reads != HGDO_READS_ALL) {\n        return;\n    }\n    st->meas = meas;",

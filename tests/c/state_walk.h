@@ -11,7 +11,8 @@
 
 #include "hgdo.h"
 
-/* Offsets of every int32_t field of hgdo_controller_t (all else is float). */
+/* Offsets of every integer field of hgdo_controller_t (int32_t, and the uint32_t bit patterns
+   of derived; all else is float). */
 static const size_t state_walk_int_offsets[] = {
     offsetof(hgdo_controller_t, params.observer),
     offsetof(hgdo_controller_t, params.discretisation),
@@ -24,6 +25,8 @@ static const size_t state_walk_int_offsets[] = {
     offsetof(hgdo_controller_t, derived.obs2.kind),
     offsetof(hgdo_controller_t, derived.ticks_per_outer),
     offsetof(hgdo_controller_t, derived.ticks_per_inner),
+    offsetof(hgdo_controller_t, derived.dhat1_law_bits), /* uint32_t: a limit's bit pattern */
+    offsetof(hgdo_controller_t, derived.dhat2_law_bits),
     offsetof(hgdo_controller_t, obs1.initialised),
     offsetof(hgdo_controller_t, obs2.initialised),
     offsetof(hgdo_controller_t, ref.initialised),

@@ -78,20 +78,20 @@ def m(name, what, path, old, new, guard, **kw) -> Mutant:
 MUTANTS: List[Mutant] = [
     # ---- the issue's table (issue 11) ----
     m("tilt_cone_removed", "the tilt cone never scales the horizontal command",
-      SMC, "if (horizontal > horizontal_max) {", "if (horizontal > horizontal_max && 0) {",
+      MODULES, "if (horizontal > horizontal_max) {", "if (horizontal > horizontal_max && 0) {",
       "tilt_cone_keeps_direction_and_angle_is_exact"),
     m("tilt_cone_scales_only_ux", "the cone scales u_x but not u_y (direction not kept)",
-      SMC, "        u[1] *= scale;\n", "",
+      MODULES, "        u[1] *= scale;\n", "",
       "tilt_cone_keeps_direction_and_angle_is_exact"),
     m("tilt_cone_angle_doubled", "the cone's half angle is 2 tilt_max",
       CTRL, "d->tan_tilt_max = tanf(p->tilt_max_rad);",
       "d->tan_tilt_max = tanf(2.0f * p->tilt_max_rad);",
       "tilt_cone_keeps_direction_and_angle_is_exact"),
     m("uz_floor_removed", "u_z is never raised to uz_min",
-      SMC, "if (u[2] < p->uz_min_mps2) {", "if (u[2] < p->uz_min_mps2 && 0) {",
+      MODULES, "if (u[2] < p->uz_min_mps2) {", "if (u[2] < p->uz_min_mps2 && 0) {",
       "uz_floor_raises_uz_to_exactly_uz_min"),
     m("thrust_clamp_removed", "the collective thrust command is never clamped",
-      SMC, "if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {",
+      MODULES, "if (thrust > p->thrust_max_n || thrust < p->thrust_min_n) {",
       "if (0 && (thrust > p->thrust_max_n || thrust < p->thrust_min_n)) {",
       "thrust_clamp_gives_exactly_the_limits"),
     m("velocity_limit_1e6", "the velocity plausibility limit is 1e6 m/s instead of 1e3",
@@ -106,7 +106,7 @@ MUTANTS: List[Mutant] = [
            "test_eso_gains_place_a_triple_pole_at_exp_minus_dt_over_eps"),
     Mutant("reciprocals_replaced_by_divisions", "the precomputed 1/mu, 1/(4a), 1/(4 kappa), "
            "1/fmax and 1/J replaced by divisions (same results to rounding, more cycles)",
-           [(SMC, "hgdo_satf(s * d->inv_mu1[i])", "hgdo_satf(s / p->mu1[i])"),
+           [(MODULES, "hgdo_satf(s * d->inv_mu1[i])", "hgdo_satf(s / p->mu1[i])"),
             (MODULES, "hgdo_satf(s * d->inv_mu2[i])", "hgdo_satf(s / p->mu2[i])"),
             (MODULES, "float roll_part = torque_nm[0] * c->derived.inv_4arm;",
              "float roll_part = torque_nm[0] / (4.0f * c->derived.mix_arm);"),
@@ -162,7 +162,7 @@ MUTANTS: List[Mutant] = [
       "ref_filter_yaw_takes_the_short_way"),
     # ---- hgdo_smc.c ----
     m("position_boundary_layer_ignored", "sat(s1) instead of sat(s1/mu1)",
-      SMC, "p->k1[i] * hgdo_satf(s * d->inv_mu1[i])", "p->k1[i] * hgdo_satf(s)",
+      MODULES, "p->k1[i] * hgdo_satf(s * d->inv_mu1[i])", "p->k1[i] * hgdo_satf(s)",
       "test_lockstep_against_c_core_on_synthetic_flight"),
     m("gyroscopic_term_sign", "f2 of the roll axis with the wrong sign",
       MODULES, "f2[0] = d->f2_coef[0] * eta_dot[1] * eta_dot[2];",
@@ -246,6 +246,18 @@ MUTANTS: List[Mutant] = [
       "(the check fused with sin/cos never set)",
       INTERNAL, "    *beyond |= hgdo_magnitude_bits(x) > limit_bits;\n",
       "    (void)limit_bits;\n    (void)beyond;\n",
+      "test_lockstep_against_c_core_on_synthetic_flight"),
+    # ---- per-tick constants derived once (issue 12, fourth round) ----
+    m("law_no_clamp_clamps_to_zero", "dhat2_limit 0 (no clamp) clamps the attitude law's "
+      "estimate to 0 (the no-clamp operand of the estimate test dropped)",
+      CTRL, """         hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
+        !(limit > 0.0f)) {
+        HGDO_UNROLL""",
+      """         hgdo_magnitude_bits(dhat[2]) <= limit_bits)) {
+        HGDO_UNROLL""",
+      "test_lockstep_against_c_core_on_synthetic_flight"),
+    m("ref_two_wn_is_wn", "the reference filter's derived 2 wn is wn",
+      CTRL, "d->ref_two_wn = 2.0f * d->ref.wn;", "d->ref_two_wn = d->ref.wn;",
       "test_lockstep_against_c_core_on_synthetic_flight"),
     m("adapter_keeps_what_the_core_did_not_read", "the adapter keeps a converted setpoint and "
       "state the core did not read (a position setpoint of new modes off the outer grid)",

@@ -502,16 +502,23 @@ int32_t hgdo_layout_version(void);
 #define HGDO_HEADER_INLINE static inline
 #endif
 
-HGDO_HEADER_INLINE uint32_t hgdo_reads_of(const hgdo_controller_t *c, int32_t mode, uint32_t tick)
+/* The schedule part of hgdo_reads_of: what a tick of steady position-mode flight (no fault
+   pending, an attitude command held) reads. */
+HGDO_HEADER_INLINE uint32_t hgdo_reads_of_steady(const hgdo_controller_t *c, uint32_t tick)
 {
-    if (mode != HGDO_MODE_POSITION || c->fault_ticks != 0 || !c->have_outer_cmd) {
-        return HGDO_READS_ALL;
-    }
     if (tick % (uint32_t)c->derived.ticks_per_inner != 0u) {
         return HGDO_READS_MODE; /* not an inner tick, so not an outer one either */
     }
     return (tick % (uint32_t)c->derived.ticks_per_outer == 0u) ? HGDO_READS_ALL
                                                                 : HGDO_READS_ATTITUDE;
+}
+
+HGDO_HEADER_INLINE uint32_t hgdo_reads_of(const hgdo_controller_t *c, int32_t mode, uint32_t tick)
+{
+    if (mode != HGDO_MODE_POSITION || c->fault_ticks != 0 || !c->have_outer_cmd) {
+        return HGDO_READS_ALL;
+    }
+    return hgdo_reads_of_steady(c, tick);
 }
 
 /* hgdo_step of a tick whose hgdo_reads_of is HGDO_READS_MODE: hold the last output. */

@@ -1134,6 +1134,23 @@ static int32_t hgdo_fault(hgdo_controller_t *c, hgdo_output_t *out, int32_t stat
     return status;
 }
 
+/* Motors and wrench zero, the cut flag and status: the output of a null setpoint (mode OFF)
+   and of a call without a controller, measurement or setpoint. */
+HGDO_INLINE void hgdo_write_cut_output(hgdo_output_t *out, int32_t status)
+{
+    for (int i = 0; i < 4; i++) {
+        out->motor[i] = 0.0f;
+    }
+    out->thrust_n = 0.0f;
+    out->thrust_cmd_n = 0.0f;
+    for (int i = 0; i < 3; i++) {
+        out->torque_nm[i] = 0.0f;
+        out->torque_cmd_nm[i] = 0.0f;
+    }
+    out->status = status;
+    out->event_flags = HGDO_FLAG_CUT;
+}
+
 /* The part of hgdo_step before the inner loop on every tick that reads all (valid inputs):
    mode OFF, the resync after a hold, attitude mode's command or the outer loop. 1 when the
    inner loop is due (*flags holds the outer loop's), else 0 with out complete. */
@@ -1144,17 +1161,7 @@ HGDO_INLINE int hgdo_general_tick(hgdo_controller_t *c, const hgdo_measurement_t
     const uint32_t inner_phase = tick % (uint32_t)c->derived.ticks_per_inner;
     if (sp->mode == HGDO_MODE_OFF) {
         hgdo_reset(c);
-        for (int i = 0; i < 4; i++) {
-            out->motor[i] = 0.0f;
-        }
-        out->thrust_n = 0.0f;
-        out->thrust_cmd_n = 0.0f;
-        for (int i = 0; i < 3; i++) {
-            out->torque_nm[i] = 0.0f;
-            out->torque_cmd_nm[i] = 0.0f;
-        }
-        out->status = HGDO_OK;
-        out->event_flags = HGDO_FLAG_CUT;
+        hgdo_write_cut_output(out, HGDO_OK);
         return 0;
     }
 
@@ -1204,17 +1211,7 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         return HGDO_ERR_NULL;
     }
     if (c == 0 || m == 0 || sp == 0) {
-        for (int i = 0; i < 4; i++) {
-            out->motor[i] = 0.0f;
-        }
-        out->thrust_n = 0.0f;
-        out->thrust_cmd_n = 0.0f;
-        for (int i = 0; i < 3; i++) {
-            out->torque_nm[i] = 0.0f;
-            out->torque_cmd_nm[i] = 0.0f;
-        }
-        out->status = HGDO_ERR_NULL;
-        out->event_flags = HGDO_FLAG_CUT;
+        hgdo_write_cut_output(out, HGDO_ERR_NULL);
         return HGDO_ERR_NULL;
     }
     /* Each tick checks what it reads (hgdo_step_reads): everything, or on the steady ticks of

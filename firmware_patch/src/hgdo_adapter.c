@@ -616,8 +616,8 @@ _Static_assert(offsetof(point_t, z) == offsetof(point_t, x) + 2u * sizeof(float)
                "point_t, velocity_t: x, y, z in a row");
 
 /* The whole measurement; false as attitude_from_firmware. */
-static inline __attribute__((always_inline)) bool measurement_from_firmware(const state_t *state, const sensorData_t *sensors,
-                                      hgdo_measurement_t *m)
+static inline __attribute__((always_inline)) bool
+measurement_from_firmware(const state_t *state, const sensorData_t *sensors, hgdo_measurement_t *m)
 {
     /* x, y, z as one struct each (LDM/STM) */
     *(float3_t *)(void *)m->position_m = *(const float3_t *)(const void *)&state->position.x;
@@ -1215,6 +1215,29 @@ static __attribute__((noinline)) void step_any(hgdo_adapter_t *self)
     finish_step(self);
 }
 
+/* A steady skipped tick: the hold, which writes the flags only (see step_dispatch, and the
+   flags log), and the cycle logs. */
+static inline __attribute__((always_inline)) void hold_steady_skipped_tick(hgdo_adapter_t *self)
+{
+    self->stab.out.event_flags = 0u;
+    log_cycles(self, cycle_counter() - self->step.start);
+}
+
+/* A steady tick that runs a loop, by what it reads (tail calls). */
+static inline __attribute__((always_inline)) void step_steady_loop_tick(hgdo_adapter_t *self,
+                                                                        uint32_t reads)
+{
+    if (reads == HGDO_READS_ATTITUDE) {
+        step_inner(self);
+        return;
+    }
+    if (reads == HGDO_READS_ALL) {
+        step_outer(self);
+        return;
+    }
+    step_any(self);
+}
+
 /*
  * The step after the parameter check, on the arguments in self->step. A steady position-mode
  * tick (the last one accepted, the same setpoint modes) reads less (hgdo_step_reads): the
@@ -1237,18 +1260,11 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
     if (same_modes(&k->setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
-            st->out.event_flags = 0u; /* the hold: see above (and the flags log) */
-            log_cycles(self, cycle_counter() - k->start);
+            hold_steady_skipped_tick(self);
             return;
         }
-        if (reads == HGDO_READS_ATTITUDE) {
-            step_inner(self);
-            return;
-        }
-        if (reads == HGDO_READS_ALL) {
-            step_outer(self);
-            return;
-        }
+        step_steady_loop_tick(self, reads);
+        return;
     }
     step_any(self);
 }
@@ -1260,24 +1276,6 @@ static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
 {
     catch_up_with_param_task(self, true);
     step_dispatch(self);
-}
-
-/* hgdo_reads_of(c, HGDO_MODE_POSITION, tick) on a steady tick: the last tick was a
-   position-mode tick the core accepted, so no fault is pending and an attitude command is
-   held (hgdo_step_reads: "the last tick was valid", "a position-mode tick ran since
-   init/reset/cut/off"; in hgdo_step an accepted tick ends with fault_ticks = 0, and a
-   position-mode one has run the outer loop once since init or a restart, which set
-   have_outer_cmd; the steady ticks between change neither, and every path that could
-   (a rejected tick, a parameter apply, init) clears stab.steady), and what remains of it is
-   the schedule on tick. */
-static inline __attribute__((always_inline)) uint32_t steady_reads(const hgdo_controller_t *c,
-                                                                   uint32_t tick)
-{
-    if (tick % (uint32_t)c->derived.ticks_per_inner != 0u) {
-        return HGDO_READS_MODE; /* not an inner tick, so not an outer one either */
-    }
-    return (tick % (uint32_t)c->derived.ticks_per_outer == 0u) ? HGDO_READS_ALL
-                                                                : HGDO_READS_ATTITUDE;
 }
 
 /* The step's arguments to self->step, for its out-of-line parts. */
@@ -1309,23 +1307,22 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
         step_after_publish(self);
         return;
     }
+    /* On a steady tick hgdo_reads_of(c, HGDO_MODE_POSITION, tick) is hgdo_reads_of_steady: the
+       last tick was a position-mode tick the core accepted, so no fault is pending and an
+       attitude command is held (hgdo_step_reads: "the last tick was valid", "a position-mode tick
+       ran since init/reset/cut/off"; in hgdo_step an accepted tick ends with fault_ticks = 0, and
+       a position-mode one has run the outer loop once since init or a restart, which set
+       have_outer_cmd; the steady ticks between change neither, and every path that could (a
+       rejected tick, a parameter apply, init) clears stab.steady), and what remains of it is the
+       schedule on tick. */
     if (same_modes(&setpoint->mode, &st->steady)) { /* also: the last tick was steady */
-        uint32_t reads = steady_reads(&st->ctrl, stabilizerStep);
+        uint32_t reads = hgdo_reads_of_steady(&st->ctrl, stabilizerStep);
         if (__builtin_expect(reads == HGDO_READS_MODE, 1)) { /* laid out first */
-            st->out.event_flags = 0u; /* the hold: see step_dispatch (and the flags log) */
-            log_cycles(self, cycle_counter() - k->start);
+            hold_steady_skipped_tick(self);
             return;
         }
         keep_args(k, control, setpoint, sensors, state);
-        if (reads == HGDO_READS_ATTITUDE) {
-            step_inner(self);
-            return;
-        }
-        if (reads == HGDO_READS_ALL) {
-            step_outer(self);
-            return;
-        }
-        step_any(self);
+        step_steady_loop_tick(self, reads);
         return;
     }
     keep_args(k, control, setpoint, sensors, state);

@@ -131,10 +131,8 @@ MUTANTS: List[Mutant] = [
       "hgdo_magnitude_bits(sp->yaw_rad) <= position",
       "test_core_input_limit_rejects_above_and_accepts_below"),
     m("null_setpoint_keeps_state", "the null setpoint zeroes the motors but resets nothing",
-      CTRL, "        hgdo_reset(c);\n        for (int i = 0; i < 4; i++) {\n"
-            "            out->motor[i] = 0.0f;",
-      "        for (int i = 0; i < 4; i++) {\n            out->motor[i] = 0.0f;",
-      "null_setpoint_cuts_and_resets"),
+      CTRL, "        hgdo_reset(c);\n        hgdo_write_cut_output(out, HGDO_OK);",
+      "        hgdo_write_cut_output(out, HGDO_OK);", "null_setpoint_cuts_and_resets"),
     m("motor_model_mean_weight_wrong", "the motor model's interval mean is not divided by dt/tau",
       CTRL, "d->lag_mean = -expm1f(-ratio) / ratio;", "d->lag_mean = -expm1f(-ratio);",
       "test_lockstep_against_c_core_on_synthetic_flight"),

@@ -760,6 +760,18 @@ static uint32_t hgdo_law_clamp(const float dhat[3], float limit, float clamped[3
     return flags;
 }
 
+/* The law takes dhat as it is: every |dhat[i]| within the limit (limit_bits =
+   hgdo_magnitude_bits(limit), derived: hgdo_derived_t.dhat1_law_bits / dhat2_law_bits; false
+   for NaN, which then goes through the clamp and stays NaN), or no clamp (limit <= 0). The
+   element test first (no side effects): the common case decides without the float compare. */
+HGDO_INLINE int hgdo_law_needs_no_clamp(const float dhat[3], float limit, uint32_t limit_bits)
+{
+    return (hgdo_magnitude_bits(dhat[0]) <= limit_bits &&
+            hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
+            hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
+           !(limit > 0.0f);
+}
+
 /* Estimate handed to the control law (*used): zero without an observer, optionally clamped.
    dhat itself when no element needs the clamp (the common case: no copy); the test is
    |dhat[i]| <= limit on the bit patterns (hgdo_magnitude_bits), false for NaN, which then
@@ -772,12 +784,7 @@ HGDO_INLINE uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float d
         *used = hgdo_zero3;
         return 0u;
     }
-    /* limit_bits = hgdo_magnitude_bits(limit), derived (hgdo_derived_t.dhat1_law_bits). The
-       element test first (the operands of || swapped, no side effects): the common case,
-       every element within the limit, decides without the float compare */
-    if ((hgdo_magnitude_bits(dhat[0]) <= limit_bits && hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
-         hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
-        !(limit > 0.0f)) {
+    if (hgdo_law_needs_no_clamp(dhat, limit, limit_bits)) {
         *used = dhat;
         return 0u;
     }
@@ -797,10 +804,7 @@ HGDO_INLINE uint32_t hgdo_law_estimate_to(const hgdo_controller_t *c, const floa
         }
         return 0u;
     }
-    /* hgdo_law_estimate's test, limit_bits derived the same way (dhat2_law_bits) */
-    if ((hgdo_magnitude_bits(dhat[0]) <= limit_bits && hgdo_magnitude_bits(dhat[1]) <= limit_bits &&
-         hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
-        !(limit > 0.0f)) {
+    if (hgdo_law_needs_no_clamp(dhat, limit, limit_bits)) {
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
             used[i] = dhat[i];
@@ -918,8 +922,7 @@ HGDO_INLINE int hgdo_commit_inner(hgdo_controller_t *c, const float motor[4], fl
             }
         }
     }
-    /* hgdo_is_finite(sum) on the bit patterns (hgdo_magnitude_bits: exact, no FPU compare) */
-    if (hgdo_magnitude_bits(sum) > hgdo_magnitude_bits(3.0e38f)) {
+    if (!hgdo_is_finite(sum)) {
         return 0;
     }
     HGDO_UNROLL

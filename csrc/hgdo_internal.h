@@ -76,11 +76,6 @@ HGDO_INLINE int hgdo_within(float x, float limit)
     return fabsf(x) <= limit;
 }
 
-HGDO_INLINE int hgdo_is_finite(float x)
-{
-    return hgdo_within(x, 3.0e38f);
-}
-
 /*
  * |x| <= limit without the FPU: twice the magnitude's IEEE-754 bit pattern (the sign shifted
  * out), compared as an unsigned integer with the same of the limit. For non-negative floats
@@ -101,6 +96,13 @@ HGDO_INLINE uint32_t hgdo_float_bits(float x)
 HGDO_INLINE uint32_t hgdo_magnitude_bits(float x)
 {
     return hgdo_float_bits(x) << 1;
+}
+
+/* |x| <= 3.0e38 (hgdo_within(x, 3.0e38f), the finiteness test with a margin below FLT_MAX) on
+   the bit patterns: no FPU compare. */
+HGDO_INLINE int hgdo_is_finite(float x)
+{
+    return hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(3.0e38f);
 }
 
 HGDO_INLINE float hgdo_float_of_bits(uint32_t u)

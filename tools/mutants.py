@@ -246,13 +246,12 @@ MUTANTS: List[Mutant] = [
       "    (void)limit_bits;\n    (void)beyond;\n",
       "test_lockstep_against_c_core_on_synthetic_flight"),
     # ---- per-tick constants derived once (issue 12, fourth round) ----
-    m("law_no_clamp_clamps_to_zero", "dhat2_limit 0 (no clamp) clamps the attitude law's "
-      "estimate to 0 (the no-clamp operand of the estimate test dropped)",
-      CTRL, """         hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
-        !(limit > 0.0f)) {
-        HGDO_UNROLL""",
-      """         hgdo_magnitude_bits(dhat[2]) <= limit_bits)) {
-        HGDO_UNROLL""",
+    m("law_no_clamp_clamps_to_zero", "a dhat limit of 0 (no clamp) clamps the laws' "
+      "estimates to 0 (the no-clamp operand of hgdo_law_needs_no_clamp dropped)",
+      CTRL, """            hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
+           !(limit > 0.0f);""",
+      """            hgdo_magnitude_bits(dhat[2]) <= limit_bits) ||
+           !(limit > 0.0f || 1);""",
       "test_lockstep_against_c_core_on_synthetic_flight"),
     m("ref_two_wn_is_wn", "the reference filter's derived 2 wn is wn",
       CTRL, "d->ref_two_wn = 2.0f * d->ref.wn;", "d->ref_two_wn = d->ref.wn;",

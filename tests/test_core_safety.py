@@ -121,10 +121,10 @@ def test_input_error_message_names_the_field_and_the_limit():
 
 
 def test_a_force_of_at_most_fmax_never_gives_a_motor_command_above_one():
-    # hgdo_commit_inner's completeness argument (csrc/hgdo_controller.c): motor = force *
-    # float32(1/fmax) with force in [0, fmax] is at most 1 for every float32 fmax the
-    # parameter check accepts, so the step only has to catch a NaN motor (through the
-    # applied thrust), not one above 1
+    # the mixers' construction argument in hgdo_commit_inner's comment (csrc/hgdo_controller.c):
+    # motor = force * float32(1/fmax) with force in [0, fmax] is at most 1 for every float32
+    # fmax the parameter check accepts, so a valid tick never trips the step's own [0, 1]
+    # motor check (which stays as the last line before the motors)
     from hgdo.controller.params import PARAM_RANGES
     lo, hi, _ = PARAM_RANGES["motor_thrust_max_n"]
     first = int(np.float32(lo).view(np.uint32))

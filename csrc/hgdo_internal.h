@@ -28,6 +28,15 @@
 #define HGDO_UNROLL
 #endif
 
+/* HGDO_KEEP_BRANCH(x) inside a rarely taken if: an empty asm on float x, which the compiler
+   cannot predicate, so the if stays a branch. Left to itself -Os turns a short if into IT
+   blocks, whose every instruction executes (as a no-op when skipped) on every tick. */
+#if defined(__GNUC__) && defined(__arm__) && defined(__ARM_FP)
+#define HGDO_KEEP_BRANCH(x) __asm__("" : "+t"(x))
+#else
+#define HGDO_KEEP_BRANCH(x) ((void)0)
+#endif
+
 #define HGDO_PI_F 3.14159265358979f
 #define HGDO_TWO_PI_F 6.28318530717959f
 #define HGDO_INV_TWO_PI_F 0.159154943091895f

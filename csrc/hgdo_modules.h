@@ -201,6 +201,7 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
     float rp_spread = 2.0f * (fabsf(roll_part) + fabsf(pitch_part));
     if (rp_spread > fmax) {
         float scale = fmax / rp_spread;
+        HGDO_KEEP_BRANCH(scale);
         roll_part *= scale;
         pitch_part *= scale;
         flags |= HGDO_FLAG_RP_DESAT;
@@ -219,12 +220,11 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
        up_max - down_min = |rp[2]| + |rp[3]| for either sign of Y (max and min of a pair at
        +-r are |r| and -|r|: the same value and rounding as the max/min of the pair). */
     float yaw_abs = fabsf(yaw_part);
-    if (yaw_abs > 0.0f) {
-        float room = fmax - (half_24 + half_13);
-        if (2.0f * yaw_abs > room) {
-            yaw_part *= hgdo_clampf(room / (2.0f * yaw_abs), 0.0f, 1.0f);
-            flags |= HGDO_FLAG_YAW_DESAT;
-        }
+    float room = fmax - (half_24 + half_13);
+    /* Y = 0 is left alone (room may be a rounding below 0): tested second, as it seldom is */
+    if (2.0f * yaw_abs > room && yaw_abs > 0.0f) {
+        yaw_part *= hgdo_clampf(room / (2.0f * yaw_abs), 0.0f, 1.0f);
+        flags |= HGDO_FLAG_YAW_DESAT;
     }
     float mix[4];
     mix[0] = rp[0] - yaw_part;
@@ -234,26 +234,30 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
 
     /* 3. collective: shift T/4 so that the lowest motor is >= 0 and the highest <= fmax */
     float collective = 0.25f * thrust_n;
-    float mix_max, collective_lo; /* collective_lo = -min(mix) */
-    if (collective >= 0.0f) {
-        /* Rounding is monotonic: of mix[0] = -rp[2] - Y and mix[2] = rp[2] - Y the larger is
-           |rp[2]| - Y and the smaller -|rp[2]| - Y (mix[1], mix[3]: -+|rp[3]| + Y), so these
-           are the values the max/min of the four would pick; and rounding is symmetric, so
-           -min(-|rp[2]| - Y, -|rp[3]| + Y) = max(|rp[2]| + Y, |rp[3]| - Y) (the same choice
-           of the two, NaN included). Only the sign of a zero may differ, which changes
-           nothing: fmax - mix_max is fmax either way, force_lo below is only compared, and
-           the clamp returns collective_lo only when it exceeds collective >= 0, i.e. is not
-           0. */
-        mix_max = hgdo_maxf(half_13 - yaw_part, half_24 + yaw_part);
-        collective_lo = hgdo_maxf(half_13 + yaw_part, half_24 - yaw_part);
-    } else {
-        /* a negative thrust command (only from a direct call): the exact max/min, zeros too */
-        mix_max = hgdo_maxf(hgdo_maxf(mix[0], mix[1]), hgdo_maxf(mix[2], mix[3]));
-        collective_lo = -hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
-    }
-    float collective_hi = fmax - mix_max;
-    if (collective < collective_lo || collective > collective_hi) {
-        collective = hgdo_clampf(collective, collective_lo, collective_hi);
+    /* Rounding is monotonic: of mix[0] = -rp[2] - Y and mix[2] = rp[2] - Y the larger is
+       |rp[2]| - Y and the smaller -|rp[2]| - Y (mix[1], mix[3]: -+|rp[3]| + Y), so these are
+       the values the max/min of the four would pick; and rounding is symmetric, so
+       -min(-|rp[2]| - Y, -|rp[3]| + Y) = max(|rp[2]| + Y, |rp[3]| - Y) (the same choice of
+       the two, NaN included). Only the sign of a zero may differ, which changes nothing but
+       the clamp to collective_lo when collective < 0, taken exactly below: fmax - mix_max is
+       fmax either way, the tests and force_lo below only compare, and for collective >= 0
+       the clamp returns collective_lo only when it exceeds collective, i.e. is not 0. */
+    float mix_max = hgdo_maxf(half_13 - yaw_part, half_24 + yaw_part);
+    float collective_lo = hgdo_maxf(half_13 + yaw_part, half_24 - yaw_part); /* -min(mix) */
+    const float collective_hi = fmax - mix_max;
+    /* hgdo_clampf(collective, collective_lo, collective_hi), its two cases apart */
+    if (collective < collective_lo) {
+        if (collective < 0.0f) {
+            /* a negative thrust command (only from a direct call): the exact max/min, zeros
+               too (collective_hi is the same) */
+            mix_max = hgdo_maxf(hgdo_maxf(mix[0], mix[1]), hgdo_maxf(mix[2], mix[3]));
+            collective_lo = -hgdo_minf(hgdo_minf(mix[0], mix[1]), hgdo_minf(mix[2], mix[3]));
+        }
+        collective = collective_lo;
+        flags |= HGDO_FLAG_THRUST_DESAT;
+    } else if (collective > collective_hi) {
+        collective = collective_hi;
+        HGDO_KEEP_BRANCH(collective);
         flags |= HGDO_FLAG_THRUST_DESAT;
     }
 

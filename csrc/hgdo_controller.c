@@ -868,12 +868,13 @@ static uint32_t hgdo_outer_tick(hgdo_controller_t *c, const hgdo_measurement_t *
  * After an inner tick: 1 if its output and the states that can hide from this tick's motors
  * (the law clamps or ignores dhat; the motor model only feeds the next tick) are finite (the
  * sum of them is: NaN/Inf carry through), and the output is then held for a fault (motors
- * and wrench); else 0 and nothing is held. The values are the inner tick's own locals, which
- * it stored unchanged into out and c. The motors are checked for [0, 1] on their own: the
- * mixers already give [0, 1] or NaN (each force is in [0, fmax] or NaN, and
- * fmax * float32(1/fmax) rounds to at most 1 for every fmax of the range:
- * tests/test_core_safety.py), but the check is the last line before the motors and does not
- * lean on the mixers' code staying so. The rest is complete with fewer terms than every value:
+ * and wrench) and the fault count cleared; else 0 and nothing is held or cleared. The values
+ * are the inner tick's own locals, which it stored unchanged into out and c. The motors are
+ * checked for [0, 1] on their own: the mixers already give [0, 1] or NaN (each force is in
+ * [0, fmax] or NaN, and fmax * float32(1/fmax) rounds to at most 1 for every fmax of the
+ * range: tests/test_core_safety.py), but the check is the last line before the motors and
+ * does not lean on the mixers' code staying so. The rest is complete with fewer terms than
+ * every value:
  *  - the applied thrust_n and torque_nm are sums of the motor forces, each in [0, fmax] or
  *    NaN, times finite coefficients: finite when the motors are valid;
  *  - the observers' aux and dhat_rate are only written by the UDE and the ESO (an HGDO, or
@@ -936,6 +937,7 @@ HGDO_INLINE int hgdo_commit_inner(hgdo_controller_t *c, const float motor[4], fl
         c->held_torque_nm[i] = torque[i];
         c->held_torque_cmd_nm[i] = torque_cmd[i];
     }
+    c->fault_ticks = 0; /* here, not in hgdo_step: one branch fewer to a shared tail */
     return 1;
 }
 
@@ -1020,7 +1022,9 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
 
     const float thrust_cmd = c->thrust_cmd_n;
     float motor[4], thrust_app, torque_app[3];
-    if (p->mixer == HGDO_MIXER_PLUS_PAPER) {
+    if (p->mixer != HGDO_MIXER_PLUS_PAPER) { /* the X mixer first: -Os lays it out inline */
+        flags |= hgdo_mix_x_inline(c, thrust_cmd, torque_cmd, motor, &thrust_app, torque_app);
+    } else {
         /* out of line: copies in and out, so that r stays in registers */
         const float torque_copy[3] = {torque_cmd[0], torque_cmd[1], torque_cmd[2]};
         float motor_copy[4], thrust_copy, wrench_copy[3];
@@ -1035,8 +1039,6 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
         for (int i = 0; i < 3; i++) {
             torque_app[i] = wrench_copy[i];
         }
-    } else {
-        flags |= hgdo_mix_x_inline(c, thrust_cmd, torque_cmd, motor, &thrust_app, torque_app);
     }
     HGDO_UNROLL
     for (int i = 0; i < 4; i++) {
@@ -1250,8 +1252,7 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
         hgdo_restart(c);
         return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
     }
-    c->fault_ticks = 0;
-    out->status = HGDO_OK;
+    out->status = HGDO_OK; /* c->fault_ticks = 0: hgdo_commit_inner */
     out->event_flags = flags;
     return HGDO_OK;
 }

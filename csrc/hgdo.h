@@ -398,6 +398,18 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
                   uint32_t tick, hgdo_output_t *out);
 
 /**
+ * hgdo_step of a tick whose hgdo_step_reads(c, HGDO_MODE_POSITION, tick) is
+ * HGDO_READS_ATTITUDE, for a caller that has just found so (the firmware adapter, on the
+ * steady inner-only ticks of position mode): the same checks, outputs and state as
+ * hgdo_step(c, m, sp, tick, out) with sp->mode POSITION (which reads nothing else of sp),
+ * without the NULL tests and the schedule that hgdo_step would work out again. c, m and out
+ * must not be NULL. Any other tick needs hgdo_step: this one runs the inner loop alone (no
+ * mode, outer loop or resync after a fault), whatever the tick and the state.
+ */
+int32_t hgdo_step_steady_inner(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                               hgdo_output_t *out);
+
+/**
  * Run n consecutive ticks, tick[i] = first_tick + i, on arrays of inputs; outputs[i] is the
  * output struct after tick i. outputs[0] must hold the output before the batch (zeros for a
  * fresh controller): ticks that skip a loop carry the previous values forward, as hgdo_step

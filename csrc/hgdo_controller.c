@@ -1209,6 +1209,25 @@ HGDO_INLINE int hgdo_general_tick(hgdo_controller_t *c, const hgdo_measurement_t
     return 0;
 }
 
+/* The rest of hgdo_step from the inner tick on (outer_flags: the outer loop's, if it ran). */
+HGDO_INLINE int32_t hgdo_step_inner_part(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                                         hgdo_output_t *out, uint32_t outer_flags)
+{
+    const uint32_t flags = hgdo_inner_tick(c, m, out, outer_flags);
+    if (flags < HGDO_FLAG_INNER_RAN) {
+        if (flags == HGDO_INNER_BAD_ANGLE) {
+            return hgdo_fault(c, out, HGDO_ERR_INPUT); /* only on an inner-only tick */
+        }
+        /* not seen with ranged inputs and parameters; if it happens, the state is
+           suspect: restart it, and hold the last valid output (then cut) */
+        hgdo_restart(c);
+        return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
+    }
+    out->status = HGDO_OK; /* c->fault_ticks = 0: hgdo_commit_inner */
+    out->event_flags = flags;
+    return HGDO_OK;
+}
+
 int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
                   uint32_t tick, hgdo_output_t *out)
 {
@@ -1242,19 +1261,17 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
             return HGDO_OK; /* mode OFF, or no inner loop due: out is complete */
         }
     }
-    flags = hgdo_inner_tick(c, m, out, flags);
-    if (flags < HGDO_FLAG_INNER_RAN) {
-        if (flags == HGDO_INNER_BAD_ANGLE) {
-            return hgdo_fault(c, out, HGDO_ERR_INPUT); /* only on an inner-only tick */
-        }
-        /* not seen with ranged inputs and parameters; if it happens, the state is
-           suspect: restart it, and hold the last valid output (then cut) */
-        hgdo_restart(c);
-        return hgdo_fault(c, out, HGDO_ERR_OUTPUT);
+    return hgdo_step_inner_part(c, m, out, flags);
+}
+
+int32_t hgdo_step_steady_inner(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                               hgdo_output_t *out)
+{
+    /* hgdo_step's steady inner-only path; the caller found the tick to be one */
+    if (!hgdo_gyro_valid(m)) { /* eta: in the inner tick, before it writes anything */
+        return hgdo_fault(c, out, HGDO_ERR_INPUT);
     }
-    out->status = HGDO_OK; /* c->fault_ticks = 0: hgdo_commit_inner */
-    out->event_flags = flags;
-    return HGDO_OK;
+    return hgdo_step_inner_part(c, m, out, 0u);
 }
 
 int32_t hgdo_run_batch(hgdo_controller_t *c, const hgdo_measurement_t *m,

@@ -138,3 +138,44 @@ def test_a_force_of_at_most_fmax_never_gives_a_motor_command_above_one():
         assert inv.dtype == np.float32
         above += int(np.count_nonzero(fmax * inv > np.float32(1.0)))
     assert above == 0
+
+
+def test_steady_inner_entry_is_hgdo_step_on_the_ticks_it_is_for():
+    # hgdo_step_steady_inner on every tick where hgdo_step_reads says steady inner-only (what
+    # the firmware adapter checks before it), hgdo_step elsewhere: the same status, output and
+    # controller bytes as hgdo_step throughout, across a bad gyro, a bad angle and attitude mode
+    from hgdo.controller.core import ffi, lib, params_to_c
+    for preset in ("crazyflie", "paper"):
+        a, b = ffi.new("hgdo_controller_t *"), ffi.new("hgdo_controller_t *")
+        for c in (a, b):
+            assert lib.hgdo_init(c, params_to_c(Params.preset(preset))) == 0
+        m, sp = ffi.new("hgdo_measurement_t *"), ffi.new("hgdo_setpoint_t *")
+        out_a, out_b = ffi.new("hgdo_output_t *"), ffi.new("hgdo_output_t *")
+        sp.position_m[2] = 0.5
+        sp.thrust_n = 0.28
+        sp.eta_rad[0] = 0.05
+        used, faults = 0, 0
+        for tick in range(1, 3000):
+            t = tick * 1e-3
+            sp.mode = lib.HGDO_MODE_ATTITUDE if 1500 <= tick < 1700 else lib.HGDO_MODE_POSITION
+            m.position_m[0] = 0.05 * math.sin(3 * t)
+            m.position_m[2] = 0.5 - 0.02 * math.cos(2 * t)
+            m.velocity_mps[0] = 0.15 * math.cos(3 * t)
+            for i in range(3):
+                m.eta_rad[i] = 0.1 * math.sin((i + 2) * t)
+                m.gyro_radps[i] = 0.3 * math.cos((i + 5) * t)
+            if 702 <= tick < 720:  # from an inner-only tick on
+                m.gyro_radps[1] = math.nan
+            if 904 <= tick < 909:
+                m.eta_rad[0] = 200.0
+            status_a = lib.hgdo_step(a, m, sp, tick, out_a)
+            if lib.hgdo_step_reads(b, sp.mode, tick) == lib.HGDO_READS_ATTITUDE:
+                status_b = lib.hgdo_step_steady_inner(b, m, out_b)
+                used += 1
+                faults += status_b != lib.HGDO_OK
+            else:
+                status_b = lib.hgdo_step(b, m, sp, tick, out_b)
+            assert status_a == status_b, tick
+            assert bytes(ffi.buffer(out_a)) == bytes(ffi.buffer(out_b)), tick
+            assert bytes(ffi.buffer(a)) == bytes(ffi.buffer(b)), tick
+        assert used > 1000 and faults == 2  # the first tick of the bad gyro, of the bad angle

@@ -1072,9 +1072,27 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     }
 }
 
+/* control_t on a steady tick in force mode: the motors only. controlMode is already
+   controlModeForce: a steady tick follows the accepted tick that set stab.steady, which wrote
+   control_t whole (write_control), and every steady tick since wrote it too or held it; out_mode
+   changes only in a parameter apply, which clears stab.steady; control_t persists between
+   calls (as the skipped tick's hold relies on). */
+static inline __attribute__((always_inline)) void write_control_steady_force(hgdo_adapter_t *self,
+                                                                             control_t *control)
+{
+    const hgdo_output_t *o = &self->stab.out;
+    *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
+    log_applied_wrench(&self->logs, o);
+}
+
+_Static_assert(HGDO_OK == 0 && HGDO_OUT_FORCE == 0, "step_attitude: one test");
+
+static inline __attribute__((always_inline)) void finish_output(hgdo_adapter_t *self);
+
 /* An inner-only tick of steady flight: convert and keep only the attitude (the setpoint is
-   the accepted one). False, with nothing done, if the state's attitude is bad: the caller
-   then converts everything, which hands the bad input to the core's fault path. */
+   the accepted one), step, write the output and the logs. False, with nothing done, if the
+   state's attitude is bad: the caller then converts everything, which hands the bad input to
+   the core's fault path. */
 static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *self,
                                                     const sensorData_t *sensors,
                                                     const state_t *state, uint32_t tick)
@@ -1089,12 +1107,20 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
     }
     hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
     int32_t status = st->out.status;
-    if (__builtin_expect(status == HGDO_OK, 1)) {
+    /* accepted, in force mode (HGDO_OK and HGDO_OUT_FORCE are 0): one test for both */
+    if (__builtin_expect(((uint32_t)status | st->out_mode) == 0u, 1)) {
+        keep_attitude(st, meas);
+        write_control_steady_force(self, self->step.control);
+        log_cycles(self, cycle_counter() - self->step.start);
+        return true;
+    }
+    if (status == HGDO_OK) {
         keep_attitude(st, meas);
     } else {
         clear_steady(&st->steady);
         update_logs(self, status); /* here, not after the output: one test of the status */
     }
+    finish_output(self);
     return true;
 }
 
@@ -1127,9 +1153,7 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
     if (!step_attitude(self, k->sensors, k->state, k->tick)) {
         step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
         finish_step(self);
-        return;
     }
-    finish_output(self);
 }
 
 _Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
@@ -1195,13 +1219,19 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     if (__builtin_expect(status != HGDO_OK, 0)) {
         clear_steady(&st->steady);
         update_logs(self, status);
-    } else {
-        st->meas = meas;
-        /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
-           thrust_n are already these, so the targets and the yaw are copied, not all */
-        memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
-        st->yaw_target_rad = sp->yaw_rad;
-        st->yaw_target_tick = tick;
+        finish_output(self);
+        return;
+    }
+    st->meas = meas;
+    /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
+       thrust_n are already these, so the targets and the yaw are copied, not all */
+    memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
+    st->yaw_target_rad = sp->yaw_rad;
+    st->yaw_target_tick = tick;
+    if (__builtin_expect(st->out_mode == HGDO_OUT_FORCE, 1)) {
+        write_control_steady_force(self, self->step.control);
+        log_cycles(self, cycle_counter() - self->step.start);
+        return;
     }
     finish_output(self);
 }

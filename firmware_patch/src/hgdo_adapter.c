@@ -1246,11 +1246,12 @@ static __attribute__((noinline)) void step_any(hgdo_adapter_t *self)
 }
 
 /* A steady skipped tick: the hold, which writes the flags only (see step_dispatch, and the
-   flags log), and the cycle logs. */
-static inline __attribute__((always_inline)) void hold_steady_skipped_tick(hgdo_adapter_t *self)
+   flags log), and the cycle logs of a step that started at start. */
+static inline __attribute__((always_inline)) void hold_steady_skipped_tick(hgdo_adapter_t *self,
+                                                                           uint32_t start)
 {
     self->stab.out.event_flags = 0u;
-    log_cycles(self, cycle_counter() - self->step.start);
+    log_cycles(self, cycle_counter() - start);
 }
 
 /* A steady tick that runs a loop, by what it reads (tail calls). */
@@ -1290,7 +1291,7 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
     if (same_modes(&k->setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
-            hold_steady_skipped_tick(self);
+            hold_steady_skipped_tick(self, self->step.start);
             return;
         }
         step_steady_loop_tick(self, reads);
@@ -1308,11 +1309,14 @@ static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
     step_dispatch(self);
 }
 
-/* The step's arguments to self->step, for its out-of-line parts. */
+/* The step's arguments and start to self->step, for its out-of-line parts (not on the
+   steady skipped tick, which needs none of them). */
 static inline __attribute__((always_inline)) void
 keep_args(adapter_step_scratch_t *k, control_t *control, const setpoint_t *setpoint,
-          const sensorData_t *sensors, const state_t *state)
+          const sensorData_t *sensors, const state_t *state, uint32_t tick, uint32_t start)
 {
+    k->tick = tick;
+    k->start = start; /* next to tick: one STRD */
     k->control = control;
     k->sensors = sensors;
     k->state = state;
@@ -1330,10 +1334,8 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
     uint32_t start = cycle_counter();
     adapter_step_scratch_t *k = &self->step;
     adapter_t *st = &self->stab;
-    k->tick = stabilizerStep;
-    k->start = start; /* next to tick: one STRD */
     if (self->published.events != st->seen_events) {
-        keep_args(k, control, setpoint, sensors, state);
+        keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
         step_after_publish(self);
         return;
     }
@@ -1348,14 +1350,14 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
     if (same_modes(&setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of_steady(&st->ctrl, stabilizerStep);
         if (__builtin_expect(reads == HGDO_READS_MODE, 1)) { /* laid out first */
-            hold_steady_skipped_tick(self);
+            hold_steady_skipped_tick(self, start); /* start is not stored on this path */
             return;
         }
-        keep_args(k, control, setpoint, sensors, state);
+        keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
         step_steady_loop_tick(self, reads);
         return;
     }
-    keep_args(k, control, setpoint, sensors, state);
+    keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
     step_any(self);
 }
 

@@ -159,13 +159,24 @@ typedef struct {
    events counts what the param task did that the stabilizer task must see: it is bumped
    after every publish (seq even again) and after every rejection (param_side.rejected
    counted), so one compare of it per step (adapter_step) stands for both the seq check and
-   the check of param_side.rejected (nRejPar). */
+   the check of param_side.rejected (nRejPar). events is kept apart (param_events_t). */
 typedef struct {
     volatile uint32_t seq;
     hgdo_params_t params;
     uint8_t out_mode;
-    volatile uint32_t events;
 } published_params_t;
+
+/* The events counter (param task) and the value the stabilizer task last caught up with,
+   side by side near the instance's start: the step's compare of the two reads both with one
+   LDRD (its offset within 1 KiB). The two tasks write different words. events is accessed as
+   volatile (EVENTS) except by that compare, a plain read in a call of its own: a hint, which
+   catch_up_with_param_task confirms with a volatile read before it acts on it. */
+typedef struct {
+    uint32_t events; /* param task: bumped after every publish and rejection */
+    uint32_t seen;   /* stabilizer task: events when the step last caught up with it */
+} param_events_t;
+
+#define EVENTS(self) (*(volatile uint32_t *)&(self)->events.events)
 
 /* The param task's side: the last accepted set (base of the next write, and what a rejected
    write restores). Only the param task writes it (and the first init, before any write). */
@@ -266,7 +277,6 @@ typedef struct {
                                        commander's (commander_modes) */
     int32_t setpoint_kind;
     uint32_t applied_seq;
-    uint32_t seen_events;           /* published.events when the step last caught up with it */
     uint32_t rejected_at_init;      /* nRejPar baseline: param_side.rejected at the last step
                                        or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
@@ -307,6 +317,7 @@ typedef struct {
    the host build makes as many independent instances as it likes. */
 struct hgdo_adapter {
     adapter_step_scratch_t step;    /* stabilizer task, every tick */
+    param_events_t events;          /* param task -> stabilizer task: what to catch up with */
     adapter_logs_t logs;
     adapter_t stab;                 /* stabilizer task */
     adapter_tunables_t tunables;    /* the param variables (param task input) */
@@ -396,7 +407,7 @@ static void publish(hgdo_adapter_t *self, const hgdo_params_t *p, uint8_t out_mo
     atomic_signal_fence(memory_order_seq_cst);
     self->published.seq++; /* even: complete */
     atomic_signal_fence(memory_order_seq_cst);
-    self->published.events++;
+    EVENTS(self)++;
 }
 
 /* Param task: a write is refused, every tunable back to the last accepted set and the
@@ -407,7 +418,7 @@ static void reject_write(hgdo_adapter_t *self)
     self->tunables = self->param_side.tunables;
     self->param_side.rejected++;
     atomic_signal_fence(memory_order_seq_cst);
-    self->published.events++;
+    EVENTS(self)++;
 }
 
 /* Param task, after a write finished: build the full set from the tunables, validate it and
@@ -452,7 +463,7 @@ static void on_preset_write(hgdo_adapter_t *self)
 }
 
 /* nRejPar from its three terms: it is written whenever one of them changes (init, a
-   rejected apply, a step that sees a new param-task rejection: one after published.events
+   rejected apply, a step that sees a new param-task rejection: one after events.events
    moved), so it always equals
    rejected_at_last_step - rejected_at_init + apply_rejected. */
 static void update_rejected_log(hgdo_adapter_t *self)
@@ -503,7 +514,7 @@ static inline __attribute__((always_inline)) void apply_published_params(hgdo_ad
     }
 }
 
-/* Stabilizer task, after published.events moved (a step that saw it move, or init): log the
+/* Stabilizer task, after events.events moved (a step that saw it move, or init): log the
    rejections the param task counted meanwhile (a step only: init counts them itself, from
    the last step's baseline), apply a newly published set, and mark the events seen unless a
    set is still being written or was torn (then the next step looks again). events is read
@@ -511,7 +522,7 @@ static inline __attribute__((always_inline)) void apply_published_params(hgdo_ad
 static inline __attribute__((always_inline)) void
 catch_up_with_param_task(hgdo_adapter_t *self, bool log_rejections)
 {
-    uint32_t events = self->published.events;
+    uint32_t events = EVENTS(self);
     atomic_signal_fence(memory_order_seq_cst);
     uint32_t rejected = self->param_side.rejected;
     if (log_rejections && rejected != self->stab.rejected_at_last_step) {
@@ -519,7 +530,7 @@ catch_up_with_param_task(hgdo_adapter_t *self, bool log_rejections)
     }
     apply_published_params(self);
     if (self->published.seq == self->stab.applied_seq) {
-        self->stab.seen_events = events;
+        self->events.seen = events;
     }
 }
 
@@ -895,7 +906,7 @@ static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *se
     if (status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
-    /* a rejected param write: caught up with at the step's start (published.events) */
+    /* a rejected param write: caught up with at the step's start (events.events) */
 }
 
 /* The cycle logs, on every step. */
@@ -972,7 +983,7 @@ static void load_initial_params(hgdo_adapter_t *self)
     self->stab.out_mode = out_mode;
     publish(self, &next, out_mode);
     self->stab.applied_seq = self->published.seq;
-    self->stab.seen_events = self->published.events;
+    self->events.seen = EVENTS(self);
 }
 
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
@@ -1334,7 +1345,9 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
     uint32_t start = cycle_counter();
     adapter_step_scratch_t *k = &self->step;
     adapter_t *st = &self->stab;
-    if (self->published.events != st->seen_events) {
+    uint64_t events_seen; /* events.events, then events.seen: one LDRD */
+    memcpy(&events_seen, (const char *)&self->events, sizeof events_seen);
+    if ((uint32_t)events_seen != (uint32_t)(events_seen >> 32)) {
         keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
         step_after_publish(self);
         return;

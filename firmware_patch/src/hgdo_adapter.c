@@ -1362,12 +1362,12 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
        schedule on tick. */
     if (same_modes(&setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of_steady(&st->ctrl, stabilizerStep);
-        if (__builtin_expect(reads == HGDO_READS_MODE, 1)) { /* laid out first */
-            hold_steady_skipped_tick(self, start); /* start is not stored on this path */
+        if (reads != HGDO_READS_MODE) { /* the loop ticks fall through: no taken branch */
+            keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
+            step_steady_loop_tick(self, reads);
             return;
         }
-        keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
-        step_steady_loop_tick(self, reads);
+        hold_steady_skipped_tick(self, start); /* start is not stored on this path */
         return;
     }
     keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);

@@ -159,13 +159,24 @@ typedef struct {
    events counts what the param task did that the stabilizer task must see: it is bumped
    after every publish (seq even again) and after every rejection (param_side.rejected
    counted), so one compare of it per step (adapter_step) stands for both the seq check and
-   the check of param_side.rejected (nRejPar). */
+   the check of param_side.rejected (nRejPar). events is kept apart (param_events_t). */
 typedef struct {
     volatile uint32_t seq;
     hgdo_params_t params;
     uint8_t out_mode;
-    volatile uint32_t events;
 } published_params_t;
+
+/* The events counter (param task) and the value the stabilizer task last caught up with,
+   side by side near the instance's start: the step's compare of the two reads both with one
+   LDRD (its offset within 1 KiB). The two tasks write different words. events is accessed as
+   volatile (EVENTS) except by that compare, a plain read in a call of its own: a hint, which
+   catch_up_with_param_task confirms with a volatile read before it acts on it. */
+typedef struct {
+    uint32_t events; /* param task: bumped after every publish and rejection */
+    uint32_t seen;   /* stabilizer task: events when the step last caught up with it */
+} param_events_t;
+
+#define EVENTS(self) (*(volatile uint32_t *)&(self)->events.events)
 
 /* The param task's side: the last accepted set (base of the next write, and what a rejected
    write restores). Only the param task writes it (and the first init, before any write). */
@@ -266,7 +277,6 @@ typedef struct {
                                        commander's (commander_modes) */
     int32_t setpoint_kind;
     uint32_t applied_seq;
-    uint32_t seen_events;           /* published.events when the step last caught up with it */
     uint32_t rejected_at_init;      /* nRejPar baseline: param_side.rejected at the last step
                                        or init before this init (writes since are counted) */
     uint32_t rejected_at_last_step;
@@ -307,6 +317,7 @@ typedef struct {
    the host build makes as many independent instances as it likes. */
 struct hgdo_adapter {
     adapter_step_scratch_t step;    /* stabilizer task, every tick */
+    param_events_t events;          /* param task -> stabilizer task: what to catch up with */
     adapter_logs_t logs;
     adapter_t stab;                 /* stabilizer task */
     adapter_tunables_t tunables;    /* the param variables (param task input) */
@@ -396,7 +407,7 @@ static void publish(hgdo_adapter_t *self, const hgdo_params_t *p, uint8_t out_mo
     atomic_signal_fence(memory_order_seq_cst);
     self->published.seq++; /* even: complete */
     atomic_signal_fence(memory_order_seq_cst);
-    self->published.events++;
+    EVENTS(self)++;
 }
 
 /* Param task: a write is refused, every tunable back to the last accepted set and the
@@ -407,7 +418,7 @@ static void reject_write(hgdo_adapter_t *self)
     self->tunables = self->param_side.tunables;
     self->param_side.rejected++;
     atomic_signal_fence(memory_order_seq_cst);
-    self->published.events++;
+    EVENTS(self)++;
 }
 
 /* Param task, after a write finished: build the full set from the tunables, validate it and
@@ -452,7 +463,7 @@ static void on_preset_write(hgdo_adapter_t *self)
 }
 
 /* nRejPar from its three terms: it is written whenever one of them changes (init, a
-   rejected apply, a step that sees a new param-task rejection: one after published.events
+   rejected apply, a step that sees a new param-task rejection: one after events.events
    moved), so it always equals
    rejected_at_last_step - rejected_at_init + apply_rejected. */
 static void update_rejected_log(hgdo_adapter_t *self)
@@ -503,7 +514,7 @@ static inline __attribute__((always_inline)) void apply_published_params(hgdo_ad
     }
 }
 
-/* Stabilizer task, after published.events moved (a step that saw it move, or init): log the
+/* Stabilizer task, after events.events moved (a step that saw it move, or init): log the
    rejections the param task counted meanwhile (a step only: init counts them itself, from
    the last step's baseline), apply a newly published set, and mark the events seen unless a
    set is still being written or was torn (then the next step looks again). events is read
@@ -511,7 +522,7 @@ static inline __attribute__((always_inline)) void apply_published_params(hgdo_ad
 static inline __attribute__((always_inline)) void
 catch_up_with_param_task(hgdo_adapter_t *self, bool log_rejections)
 {
-    uint32_t events = self->published.events;
+    uint32_t events = EVENTS(self);
     atomic_signal_fence(memory_order_seq_cst);
     uint32_t rejected = self->param_side.rejected;
     if (log_rejections && rejected != self->stab.rejected_at_last_step) {
@@ -519,7 +530,7 @@ catch_up_with_param_task(hgdo_adapter_t *self, bool log_rejections)
     }
     apply_published_params(self);
     if (self->published.seq == self->stab.applied_seq) {
-        self->stab.seen_events = events;
+        self->events.seen = events;
     }
 }
 
@@ -895,7 +906,7 @@ static inline __attribute__((always_inline)) void update_logs(hgdo_adapter_t *se
     if (status != HGDO_OK) {
         self->logs.bad_input_ticks++;
     }
-    /* a rejected param write: caught up with at the step's start (published.events) */
+    /* a rejected param write: caught up with at the step's start (events.events) */
 }
 
 /* The cycle logs, on every step. */
@@ -972,7 +983,7 @@ static void load_initial_params(hgdo_adapter_t *self)
     self->stab.out_mode = out_mode;
     publish(self, &next, out_mode);
     self->stab.applied_seq = self->published.seq;
-    self->stab.seen_events = self->published.events;
+    self->events.seen = EVENTS(self);
 }
 
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
@@ -1072,9 +1083,27 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     }
 }
 
+/* control_t on a steady tick in force mode: the motors only. controlMode is already
+   controlModeForce: a steady tick follows the accepted tick that set stab.steady, which wrote
+   control_t whole (write_control), and every steady tick since wrote it too or held it; out_mode
+   changes only in a parameter apply, which clears stab.steady; control_t persists between
+   calls (as the skipped tick's hold relies on). */
+static inline __attribute__((always_inline)) void write_control_steady_force(hgdo_adapter_t *self,
+                                                                             control_t *control)
+{
+    const hgdo_output_t *o = &self->stab.out;
+    *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
+    log_applied_wrench(&self->logs, o);
+}
+
+_Static_assert(HGDO_OK == 0 && HGDO_OUT_FORCE == 0, "step_attitude: one test");
+
+static inline __attribute__((always_inline)) void finish_output(hgdo_adapter_t *self);
+
 /* An inner-only tick of steady flight: convert and keep only the attitude (the setpoint is
-   the accepted one). False, with nothing done, if the state's attitude is bad: the caller
-   then converts everything, which hands the bad input to the core's fault path. */
+   the accepted one), step, write the output and the logs. False, with nothing done, if the
+   state's attitude is bad: the caller then converts everything, which hands the bad input to
+   the core's fault path. */
 static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *self,
                                                     const sensorData_t *sensors,
                                                     const state_t *state, uint32_t tick)
@@ -1089,12 +1118,20 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
     }
     hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
     int32_t status = st->out.status;
-    if (__builtin_expect(status == HGDO_OK, 1)) {
+    /* accepted, in force mode (HGDO_OK and HGDO_OUT_FORCE are 0): one test for both */
+    if (__builtin_expect(((uint32_t)status | st->out_mode) == 0u, 1)) {
+        keep_attitude(st, meas);
+        write_control_steady_force(self, self->step.control);
+        log_cycles(self, cycle_counter() - self->step.start);
+        return true;
+    }
+    if (status == HGDO_OK) {
         keep_attitude(st, meas);
     } else {
         clear_steady(&st->steady);
         update_logs(self, status); /* here, not after the output: one test of the status */
     }
+    finish_output(self);
     return true;
 }
 
@@ -1127,9 +1164,7 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
     if (!step_attitude(self, k->sensors, k->state, k->tick)) {
         step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
         finish_step(self);
-        return;
     }
-    finish_output(self);
 }
 
 _Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
@@ -1195,13 +1230,19 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     if (__builtin_expect(status != HGDO_OK, 0)) {
         clear_steady(&st->steady);
         update_logs(self, status);
-    } else {
-        st->meas = meas;
-        /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
-           thrust_n are already these, so the targets and the yaw are copied, not all */
-        memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
-        st->yaw_target_rad = sp->yaw_rad;
-        st->yaw_target_tick = tick;
+        finish_output(self);
+        return;
+    }
+    st->meas = meas;
+    /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
+       thrust_n are already these, so the targets and the yaw are copied, not all */
+    memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
+    st->yaw_target_rad = sp->yaw_rad;
+    st->yaw_target_tick = tick;
+    if (__builtin_expect(st->out_mode == HGDO_OUT_FORCE, 1)) {
+        write_control_steady_force(self, self->step.control);
+        log_cycles(self, cycle_counter() - self->step.start);
+        return;
     }
     finish_output(self);
 }
@@ -1216,11 +1257,12 @@ static __attribute__((noinline)) void step_any(hgdo_adapter_t *self)
 }
 
 /* A steady skipped tick: the hold, which writes the flags only (see step_dispatch, and the
-   flags log), and the cycle logs. */
-static inline __attribute__((always_inline)) void hold_steady_skipped_tick(hgdo_adapter_t *self)
+   flags log), and the cycle logs of a step that started at start. */
+static inline __attribute__((always_inline)) void hold_steady_skipped_tick(hgdo_adapter_t *self,
+                                                                           uint32_t start)
 {
     self->stab.out.event_flags = 0u;
-    log_cycles(self, cycle_counter() - self->step.start);
+    log_cycles(self, cycle_counter() - start);
 }
 
 /* A steady tick that runs a loop, by what it reads (tail calls). */
@@ -1260,7 +1302,7 @@ static inline __attribute__((always_inline)) void step_dispatch(hgdo_adapter_t *
     if (same_modes(&k->setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of(&st->ctrl, HGDO_MODE_POSITION, k->tick);
         if (reads == HGDO_READS_MODE) {
-            hold_steady_skipped_tick(self);
+            hold_steady_skipped_tick(self, self->step.start);
             return;
         }
         step_steady_loop_tick(self, reads);
@@ -1278,11 +1320,14 @@ static __attribute__((noinline)) void step_after_publish(hgdo_adapter_t *self)
     step_dispatch(self);
 }
 
-/* The step's arguments to self->step, for its out-of-line parts. */
+/* The step's arguments and start to self->step, for its out-of-line parts (not on the
+   steady skipped tick, which needs none of them). */
 static inline __attribute__((always_inline)) void
 keep_args(adapter_step_scratch_t *k, control_t *control, const setpoint_t *setpoint,
-          const sensorData_t *sensors, const state_t *state)
+          const sensorData_t *sensors, const state_t *state, uint32_t tick, uint32_t start)
 {
+    k->tick = tick;
+    k->start = start; /* next to tick: one STRD */
     k->control = control;
     k->sensors = sensors;
     k->state = state;
@@ -1300,10 +1345,10 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
     uint32_t start = cycle_counter();
     adapter_step_scratch_t *k = &self->step;
     adapter_t *st = &self->stab;
-    k->tick = stabilizerStep;
-    k->start = start; /* next to tick: one STRD */
-    if (self->published.events != st->seen_events) {
-        keep_args(k, control, setpoint, sensors, state);
+    uint64_t events_seen; /* events.events, then events.seen: one LDRD */
+    memcpy(&events_seen, (const char *)&self->events, sizeof events_seen);
+    if ((uint32_t)events_seen != (uint32_t)(events_seen >> 32)) {
+        keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
         step_after_publish(self);
         return;
     }
@@ -1317,15 +1362,15 @@ adapter_step(hgdo_adapter_t *self, control_t *control, const setpoint_t *setpoin
        schedule on tick. */
     if (same_modes(&setpoint->mode, &st->steady)) { /* also: the last tick was steady */
         uint32_t reads = hgdo_reads_of_steady(&st->ctrl, stabilizerStep);
-        if (__builtin_expect(reads == HGDO_READS_MODE, 1)) { /* laid out first */
-            hold_steady_skipped_tick(self);
+        if (reads != HGDO_READS_MODE) { /* the loop ticks fall through: no taken branch */
+            keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
+            step_steady_loop_tick(self, reads);
             return;
         }
-        keep_args(k, control, setpoint, sensors, state);
-        step_steady_loop_tick(self, reads);
+        hold_steady_skipped_tick(self, start); /* start is not stored on this path */
         return;
     }
-    keep_args(k, control, setpoint, sensors, state);
+    keep_args(k, control, setpoint, sensors, state, stabilizerStep, start);
     step_any(self);
 }
 

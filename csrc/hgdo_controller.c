@@ -960,11 +960,18 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
     const float eta[3] = {m->eta_rad[0], m->eta_rad[1], m->eta_rad[2]};
     const float gyro[3] = {m->gyro_radps[0], m->gyro_radps[1], m->gyro_radps[2]};
     hgdo_trig_t trig; /* shared by H(eta) and b(eta) */
-    if (!hgdo_trig_of_within(eta, hgdo_magnitude_bits(HGDO_LIMIT_ANGLE_RAD), &trig)) {
-        return HGDO_INNER_BAD_ANGLE; /* before anything is written */
-    }
     float eta_dot[3];
-    hgdo_euler_rates_inline(&trig, gyro, eta_dot);
+    if (hgdo_trig_all_k0(eta)) {
+        /* every angle below 0.78 rad (normal flight): within the limit, no clamp of cos(theta)
+           needed; the same bits as the general path below, fewer tests */
+        hgdo_trig_k0(eta, &trig);
+        hgdo_euler_rates_unclamped(&trig, trig.cth, gyro, eta_dot);
+    } else {
+        if (!hgdo_trig_of_within(eta, hgdo_magnitude_bits(HGDO_LIMIT_ANGLE_RAD), &trig)) {
+            return HGDO_INNER_BAD_ANGLE; /* before anything is written */
+        }
+        hgdo_euler_rates_inline(&trig, gyro, eta_dot);
+    }
     float b[3]; /* b(eta) now: 3 values live to the end of the tick instead of 6 */
     hgdo_thrust_direction(&trig, b);
     HGDO_UNROLL

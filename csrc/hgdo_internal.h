@@ -187,6 +187,28 @@ HGDO_INLINE int hgdo_trig_of_within(const float eta[3], uint32_t limit_bits, hgd
     return beyond == 0u;
 }
 
+/* Up to this sum of the squared angles hgdo_trig_k0 applies (a VFP immediate, 19/32): the
+   rounded sum of non-negative squares is at least each square, so every |eta[i]| <=
+   sqrt(0.59375) (1 + 2^-24) < 0.771 < HGDO_SINCOS_K0_MAX_RAD. */
+#define HGDO_TRIG_K0_MAX_SQ 0.59375f
+
+/* 1 when phi^2 + theta^2 + psi^2 (rounded) <= HGDO_TRIG_K0_MAX_SQ (false for NaN, Inf): then
+   hgdo_trig_k0 gives hgdo_trig_of_within's t (its k = 0 path on each angle, none beyond any
+   limit >= HGDO_SINCOS_K0_MAX_RAD), and cos(theta) >= 0.71. One float compare instead of a
+   test per angle; the squares are the ones hgdo_sincos_reduced computes (z). */
+HGDO_INLINE int hgdo_trig_all_k0(const float eta[3])
+{
+    return eta[0] * eta[0] + eta[1] * eta[1] + eta[2] * eta[2] <= HGDO_TRIG_K0_MAX_SQ;
+}
+
+/* hgdo_trig_of_within's t where hgdo_trig_all_k0(eta) holds. */
+HGDO_INLINE void hgdo_trig_k0(const float eta[3], hgdo_trig_t *t)
+{
+    hgdo_sincos_reduced(eta[0], 0.0f, 0, &t->sphi, &t->cphi);
+    hgdo_sincos_reduced(eta[1], 0.0f, 0, &t->sth, &t->cth);
+    hgdo_sincos_reduced(eta[2], 0.0f, 0, &t->spsi, &t->cpsi);
+}
+
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */
 HGDO_INLINE void hgdo_thrust_direction(const hgdo_trig_t *t, float b[3])
 {

@@ -49,22 +49,32 @@ HGDO_INLINE int hgdo_observer_update_hgdo(hgdo_observer_t *o, const hgdo_observe
 /* Smallest |cos(theta)| used in H(eta): keeps eta' finite at (and past) gimbal lock. */
 #define HGDO_MIN_COS_THETA 1.0e-3f
 
-/* x4 = H(eta) omega (eq:H) from the shared sin/cos (the inner tick, hgdo_euler_rates). */
-HGDO_INLINE void hgdo_euler_rates_inline(const hgdo_trig_t *t, const float gyro_radps[3],
-                                         float eta_dot[3])
+/* x4 = H(eta) omega (eq:H) for |cos(theta)| >= HGDO_MIN_COS_THETA (or NaN): the inner tick
+   when hgdo_trig_all_k0 holds (cos(theta) >= 0.71), else after hgdo_euler_rates_inline's
+   clamp. */
+HGDO_INLINE void hgdo_euler_rates_unclamped(const hgdo_trig_t *t, float cth,
+                                            const float gyro_radps[3], float eta_dot[3])
 {
-    float sphi = t->sphi, cphi = t->cphi, sth = t->sth, cth = t->cth;
-    /* |cth| < min -> +-min, on the bit patterns: -0 takes +min (it compares >= 0), NaN is
-       left as it is (every compare with it fails) */
-    if (hgdo_magnitude_bits(cth) < hgdo_magnitude_bits(HGDO_MIN_COS_THETA)) {
-        cth = (cth < 0.0f) ? -HGDO_MIN_COS_THETA : HGDO_MIN_COS_THETA;
-    }
+    float sphi = t->sphi, cphi = t->cphi, sth = t->sth;
     float inv_cth = 1.0f / cth;
     float q = gyro_radps[1], r = gyro_radps[2];
     float yaw_part = (sphi * q + cphi * r) * inv_cth; /* psi' = (s(phi) q + c(phi) r)/c(theta) */
     eta_dot[0] = gyro_radps[0] + yaw_part * sth;      /* phi' = p + s(phi)t(theta) q + ... */
     eta_dot[1] = cphi * q - sphi * r;
     eta_dot[2] = yaw_part;
+}
+
+/* x4 = H(eta) omega (eq:H) from the shared sin/cos (the inner tick, hgdo_euler_rates). */
+HGDO_INLINE void hgdo_euler_rates_inline(const hgdo_trig_t *t, const float gyro_radps[3],
+                                         float eta_dot[3])
+{
+    float cth = t->cth;
+    /* |cth| < min -> +-min, on the bit patterns: -0 takes +min (it compares >= 0), NaN is
+       left as it is (every compare with it fails) */
+    if (hgdo_magnitude_bits(cth) < hgdo_magnitude_bits(HGDO_MIN_COS_THETA)) {
+        cth = (cth < 0.0f) ? -HGDO_MIN_COS_THETA : HGDO_MIN_COS_THETA;
+    }
+    hgdo_euler_rates_unclamped(t, cth, gyro_radps, eta_dot);
 }
 
 /* Reference filter step (SPEC 4), hgdo_ref_step; the derivation is in hgdo_observer.c.

@@ -455,6 +455,66 @@ static void k0_entry_equals_hgdo_sincosf_in_domain(void)
     CHECK(nan_beyond == 1u && past_limit == 1u);
 }
 
+/* The inner tick's test of all three angles at once (hgdo_trig_all_k0, a bound on the sum of
+   the squares): where it holds, every angle is within HGDO_SINCOS_K0_MAX_RAD and hgdo_trig_k0
+   gives hgdo_trig_of_within's bits with cos(theta) >= 0.7: on 4e6 sampled triples below
+   0.8 rad and one angle (the others 0) on every 256th pattern up to 1.0; the largest single
+   angle it admits, from every pattern near sqrt(0.59375); NaN and Inf fail it. */
+static void trig_all_k0_equals_trig_of_within(void)
+{
+    const uint32_t limit_bits = hgdo_magnitude_bits(100.0f);
+    uint64_t admitted = 0, differ = 0, n = 0;
+    uint32_t rng = 12345u;
+    for (uint64_t k = 0; k < 4000000u + 3u * ((uint64_t)hgdo_float_bits(1.0f) + 1u) / 256u;
+         k++) {
+        float eta[3] = {0.0f, 0.0f, 0.0f};
+        if (k < 4000000u) {
+            for (int i = 0; i < 3; i++) {
+                rng = rng * 1664525u + 1013904223u;
+                eta[i] = ((float)(rng >> 8) * 0x1p-24f * 1.6f - 0.8f);
+            }
+        } else {
+            const uint64_t j = k - 4000000u;
+            /* one angle on every 256th pattern up to 1.0, the others 0 */
+            eta[j % 3u] = from_bits((uint32_t)((j / 3u) * 256u));
+        }
+        n++;
+        if (!hgdo_trig_all_k0(eta)) {
+            continue;
+        }
+        admitted++;
+        hgdo_trig_t fast, general;
+        hgdo_trig_k0(eta, &fast);
+        const int within = hgdo_trig_of_within(eta, limit_bits, &general);
+        differ += !within || memcmp(&fast, &general, sizeof fast) != 0 ||
+                  !(fast.cth >= 0.7f);
+        for (int i = 0; i < 3; i++) {
+            differ += !(fabsf(eta[i]) <= HGDO_SINCOS_K0_MAX_RAD);
+        }
+    }
+    /* the largest single angle admitted, from every pattern near the bound */
+    float largest = 0.0f;
+    const uint32_t root = hgdo_float_bits(0.7705517f); /* sqrt(0.59375) */
+    for (uint32_t u = root - 65536u; u <= root + 65536u; u++) {
+        for (int i = 0; i < 3; i++) {
+            float eta[3] = {0.0f, 0.0f, 0.0f};
+            eta[i] = from_bits(u);
+            if (hgdo_trig_all_k0(eta)) {
+                largest = fmaxf(largest, eta[i]);
+            }
+        }
+    }
+    const float bad[3][3] = {{NAN, 0.0f, 0.0f}, {0.0f, INFINITY, 0.0f}, {0.0f, 0.0f, -NAN}};
+    for (int i = 0; i < 3; i++) {
+        CHECK(!hgdo_trig_all_k0(bad[i]));
+    }
+    printf("all three angles on the k = 0 path: %llu of %llu admitted, %llu differ; largest "
+           "single angle %.9g\n", (unsigned long long)admitted, (unsigned long long)n,
+           (unsigned long long)differ, (double)largest);
+    CHECK(differ == 0u && admitted > 1000000u);
+    CHECK(largest > 0.77f && largest <= HGDO_SINCOS_K0_MAX_RAD);
+}
+
 static void wrap_fast_path_equals_the_formula(void)
 {
     /* |x| <= 8 rad: the early return (below 3.1416 rad), its edge and the general path */
@@ -763,6 +823,7 @@ int main(int argc, char **argv)
     RUN_TEST(fma_instruction_and_libm_agree);
     RUN_TEST(fast_path_equals_the_general_path);
     RUN_TEST(k0_entry_equals_hgdo_sincosf_in_domain);
+    RUN_TEST(trig_all_k0_equals_trig_of_within);
     RUN_TEST(wrap_fast_path_equals_the_formula);
     RUN_TEST(exhaustive_sweep_of_the_domain);
     RUN_TEST(atan_kernel_on_every_float);

@@ -981,10 +981,11 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
 
     /* w2 over the interval that ends now: f2 at its start (x_prev), the torque applied then */
     const float *x4_prev = c->obs2.x_prev;
+    const float f2_coef[3] = {d->f2_coef[0], d->f2_coef[1], d->f2_coef[2]}; /* also SMC2's */
     float w2[3];
-    w2[0] = -d->f2_coef[0] * x4_prev[1] * x4_prev[2];
-    w2[1] = -d->f2_coef[1] * x4_prev[0] * x4_prev[2];
-    w2[2] = -d->f2_coef[2] * x4_prev[0] * x4_prev[1];
+    w2[0] = -f2_coef[0] * x4_prev[1] * x4_prev[2];
+    w2[1] = -f2_coef[1] * x4_prev[0] * x4_prev[2];
+    w2[2] = -f2_coef[2] * x4_prev[0] * x4_prev[1];
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];
@@ -1020,7 +1021,8 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
         hgdo_law_estimate_to(c, dhat, p->dhat2_limit_radps2, d->dhat2_law_bits, dhat_law);
     float s2[3];
     float torque_cmd[3];
-    hgdo_smc_attitude_to(c, eta, eta_dot, ref, ref_dot, ref_ddot, dhat_law, s2, torque_cmd);
+    hgdo_smc_attitude_to(c, f2_coef, eta, eta_dot, ref, ref_dot, ref_ddot, dhat_law, s2,
+                         torque_cmd);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->s2[i] = s2[i];

@@ -128,9 +128,11 @@ HGDO_INLINE void hgdo_ref_step_inline(hgdo_ref_filter_t *f, const hgdo_ref_coef_
 }
 
 /* Attitude law (eq:s, eq:u) into s2 and torque (tau = J u2); every input is read before
-   either is written. */
-HGDO_INLINE void hgdo_smc_attitude_to(const hgdo_controller_t *c, const float eta_rad[3],
-                                      const float eta_dot_radps[3], const float ref_rad[3],
+   either is written. f2_coef is c->derived.f2_coef (the inner tick's copy in registers: its
+   stores to out may alias c for the compiler). */
+HGDO_INLINE void hgdo_smc_attitude_to(const hgdo_controller_t *c, const float f2_coef[3],
+                                      const float eta_rad[3], const float eta_dot_radps[3],
+                                      const float ref_rad[3],
                                       const float ref_dot_radps[3],
                                       const float ref_ddot_radps2[3],
                                       const float dhat2_radps2[3], float s2_out[3],
@@ -141,9 +143,9 @@ HGDO_INLINE void hgdo_smc_attitude_to(const hgdo_controller_t *c, const float et
     const float eta_dot[3] = {eta_dot_radps[0], eta_dot_radps[1], eta_dot_radps[2]};
     /* f2(x4) of eq:statespaceform: gyroscopic coupling of the Euler-rate model */
     float f2[3];
-    f2[0] = d->f2_coef[0] * eta_dot[1] * eta_dot[2];
-    f2[1] = d->f2_coef[1] * eta_dot[0] * eta_dot[2];
-    f2[2] = d->f2_coef[2] * eta_dot[0] * eta_dot[1];
+    f2[0] = f2_coef[0] * eta_dot[1] * eta_dot[2];
+    f2[1] = f2_coef[1] * eta_dot[0] * eta_dot[2];
+    f2[2] = f2_coef[2] * eta_dot[0] * eta_dot[1];
     float s2[3], torque[3];
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
@@ -176,8 +178,8 @@ HGDO_INLINE void hgdo_smc_attitude_inline(const hgdo_controller_t *c, const floa
                                           const float dhat2_radps2[3], hgdo_output_t *out)
 {
     float s2[3], torque[3];
-    hgdo_smc_attitude_to(c, eta_rad, eta_dot_radps, ref_rad, ref_dot_radps, ref_ddot_radps2,
-                         dhat2_radps2, s2, torque);
+    hgdo_smc_attitude_to(c, c->derived.f2_coef, eta_rad, eta_dot_radps, ref_rad,
+                         ref_dot_radps, ref_ddot_radps2, dhat2_radps2, s2, torque);
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->s2[i] = s2[i];

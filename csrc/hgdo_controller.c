@@ -793,11 +793,12 @@ HGDO_INLINE uint32_t hgdo_law_estimate(const hgdo_controller_t *c, const float d
 }
 
 /* hgdo_law_estimate by value, for the inner tick: the estimate the law uses into used (zero,
-   dhat, or dhat clamped), every value in locals. */
-HGDO_INLINE uint32_t hgdo_law_estimate_to(const hgdo_controller_t *c, const float dhat[3],
-                                          float limit, uint32_t limit_bits, float used[3])
+   dhat, or dhat clamped), every value in locals. observer is c->params.observer, or the same
+   derived.obs2.kind (hgdo_derive), which the inner tick has in a register. */
+HGDO_INLINE uint32_t hgdo_law_estimate_to(int32_t observer, const float dhat[3], float limit,
+                                          uint32_t limit_bits, float used[3])
 {
-    if (c->params.observer == HGDO_OBSERVER_OFF) {
+    if (observer == HGDO_OBSERVER_OFF) {
         HGDO_UNROLL
         for (int i = 0; i < 3; i++) {
             used[i] = 0.0f;
@@ -991,6 +992,7 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
         w2[i] -= c->applied_torque_nm[i] * d->inv_inertia[i];
     }
     float dhat[3];
+    const int32_t observer = d->obs2.kind; /* = p->observer; read here by the step too */
     if (!hgdo_observer_step_hgdo(&c->obs2, &d->obs2, eta_dot, w2, dhat)) {
         /* copies: eta_dot and w2 stay out of memory on the common path */
         const float x_copy[3] = {eta_dot[0], eta_dot[1], eta_dot[2]};
@@ -1016,13 +1018,22 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
         out->eta_ref_ddot_radps2[i] = ref_ddot[i];
     }
 
-    float dhat_law[3];
-    uint32_t flags =
-        hgdo_law_estimate_to(c, dhat, p->dhat2_limit_radps2, d->dhat2_law_bits, dhat_law);
+    uint32_t flags = 0u;
     float s2[3];
     float torque_cmd[3];
-    hgdo_smc_attitude_to(c, f2_coef, eta, eta_dot, ref, ref_dot, ref_ddot, dhat_law, s2,
-                         torque_cmd);
+    if (observer != HGDO_OBSERVER_OFF &&
+        hgdo_law_needs_no_clamp(dhat, p->dhat2_limit_radps2, d->dhat2_law_bits)) {
+        /* the common case, the law on dhat itself: a law of its own, so that dhat needs no
+           copy into the registers of the estimate the other cases give */
+        hgdo_smc_attitude_to(c, f2_coef, eta, eta_dot, ref, ref_dot, ref_ddot, dhat, s2,
+                             torque_cmd);
+    } else {
+        float dhat_law[3];
+        flags = hgdo_law_estimate_to(observer, dhat, p->dhat2_limit_radps2, d->dhat2_law_bits,
+                                     dhat_law);
+        hgdo_smc_attitude_to(c, f2_coef, eta, eta_dot, ref, ref_dot, ref_ddot, dhat_law, s2,
+                             torque_cmd);
+    }
     HGDO_UNROLL
     for (int i = 0; i < 3; i++) {
         out->s2[i] = s2[i];

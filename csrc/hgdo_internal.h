@@ -124,6 +124,24 @@ HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
     return v.f;
 }
 
+/* hgdo_satf(z), the same bits, with a branch: inside the boundary layer (the common case) z
+   stays in its FPU register, no round trip through an integer one, and outside it +-1.0f
+   comes from VFP immediates. The attitude law: 5 instructions instead of 8 per axis with its
+   multiply-add inside the layer, no more cycles outside. */
+HGDO_INLINE float hgdo_satf_branch(float z)
+{
+    const uint32_t bits = hgdo_float_bits(z);
+    const uint32_t magnitude = bits << 1;
+    float sat = z;
+    if (__builtin_expect(magnitude > 0x7f000000u && magnitude <= 0xff000000u, 0)) {
+        sat = 1.0f; /* 1.0f and Inf doubled above */
+        if ((int32_t)bits < 0) {
+            sat = -sat;
+        }
+    }
+    return sat;
+}
+
 /*
  * Wrap an angle to [-pi, pi] by subtracting the nearest multiple of 2 pi. The float-to-int
  * conversion is one VCVT on the target (no floorf call); callers keep |x| far below 2^31 rad.

@@ -159,7 +159,7 @@ HGDO_INLINE void hgdo_smc_attitude_to(const hgdo_controller_t *c, const float f2
         s2[i] = s;
         /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2 */
         float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + lambda * e_dot +
-                   p->k2[i] * hgdo_satf(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
+                   p->k2[i] * hgdo_satf_branch(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
         torque[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
     }
     HGDO_UNROLL

@@ -107,7 +107,8 @@ MUTANTS: List[Mutant] = [
     Mutant("reciprocals_replaced_by_divisions", "the precomputed 1/mu, 1/(4a), 1/(4 kappa), "
            "1/fmax and 1/J replaced by divisions (same results to rounding, more cycles)",
            [(MODULES, "hgdo_satf(s * d->inv_mu1[i])", "hgdo_satf(s / p->mu1[i])"),
-            (MODULES, "hgdo_satf(s * d->inv_mu2[i])", "hgdo_satf(s / p->mu2[i])"),
+            (MODULES, "hgdo_satf_branch(s * d->inv_mu2[i])",
+             "hgdo_satf_branch(s / p->mu2[i])"),
             (MODULES, "float roll_part = torque_nm[0] * c->derived.inv_4arm;",
              "float roll_part = torque_nm[0] / (4.0f * c->derived.mix_arm);"),
             (MODULES, "float pitch_part = torque_nm[1] * c->derived.inv_4arm;",

@@ -155,11 +155,13 @@ HGDO_INLINE void hgdo_smc_attitude_to(const hgdo_controller_t *c, const float f2
         }
         float e_dot = ref_dot_radps[i] - eta_dot[i];
         float lambda = p->lambda2[i];
+        /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2, its first
+           terms before s (the same sums in the same order): e2' is then free for s's
+           accumulate, no copy (on the yaw axis; GCC schedules the others as before) */
+        float u_head = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + lambda * e_dot;
         float s = e_dot + lambda * e; /* eq:s */
         s2[i] = s;
-        /* eq:u: u2 = x3d'' - f2(x4) - dhat2 + lam2 e2' + k2 sat(s2/mu2) + L2 s2 */
-        float u2 = ref_ddot_radps2[i] - f2[i] - dhat2_radps2[i] + lambda * e_dot +
-                   p->k2[i] * hgdo_satf_branch(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
+        float u2 = u_head + p->k2[i] * hgdo_satf_branch(s * d->inv_mu2[i]) + p->gain_l2[i] * s;
         torque[i] = p->inertia_kgm2[i] * u2; /* tau = J u2 */
     }
     HGDO_UNROLL

@@ -1021,10 +1021,10 @@ HGDO_INLINE uint32_t hgdo_inner_tick(hgdo_controller_t *c, const hgdo_measuremen
     uint32_t flags = 0u;
     float s2[3];
     float torque_cmd[3];
-    if (observer != HGDO_OBSERVER_OFF &&
-        hgdo_law_needs_no_clamp(dhat, p->dhat2_limit_radps2, d->dhat2_law_bits)) {
+    if (observer != HGDO_OBSERVER_OFF && hgdo_vec_within_bits(dhat, d->dhat2_law_bits)) {
         /* the common case, the law on dhat itself: a law of its own, so that dhat needs no
-           copy into the registers of the estimate the other cases give */
+           copy into the registers of the estimate the other cases give (no clamp at all,
+           limit 0, takes the other branch, which gives dhat too) */
         hgdo_smc_attitude_to(c, f2_coef, eta, eta_dot, ref, ref_dot, ref_ddot, dhat, s2,
                              torque_cmd);
     } else {

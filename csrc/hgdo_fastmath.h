@@ -4,8 +4,9 @@
  *
  * hgdo_sincosf(x) returns sin(x) and cos(x) from one shared range reduction, in float32
  * arithmetic only. Measured against double-precision sin/cos on every float32 with
- * |x| <= HGDO_SINCOS_MAX_RAD, both signs (tests/c/test_fastmath.c): maximum error 0.632 ulp
- * (sin) and 0.629 ulp (cos); 99.9 % of the results correctly rounded (98.7 % for |x| >= pi/4).
+ * |x| <= HGDO_SINCOS_MAX_RAD, both signs (tests/c/test_fastmath.c): maximum error 0.642 ulp
+ * (sin) and 0.878 ulp (cos), both on the k = 0 path (|x| < pi/4); 0.632 and 0.629 ulp where
+ * the reduction runs, 98.7 % of those results correctly rounded.
  * Outside that domain (and for NaN, +-Inf) both results are NaN: the reduction below is exact
  * only while |k| < 128, so the domain is enforced, not assumed.
  *
@@ -29,7 +30,9 @@
  *     computes 1 - r^2/2 compensated (r^2/2 as an exact product pair, 1 - hz by Fast2Sum), and
  *     both fold in rl to first order (sin: rl cos rh, cos: -rl sin rh).
  *  4. The quadrant swaps sin and cos and flips their signs (conditional moves, no branch).
- *  k = 0 skips steps 2 and 4, which are exact no-ops there (same bits, fewer instructions).
+ *  k = 0 skips steps 2 and 4 (exact no-ops there) and evaluates the same polynomials by plain
+ *  Horner, one fmaf per step, without the compensation: at most one float32 step from the
+ *  general path, and 9 fewer operations per angle.
  */
 #ifndef HGDO_FASTMATH_H
 #define HGDO_FASTMATH_H
@@ -56,13 +59,27 @@
 #define HGDO_COS_C2_F -0x1.6c0c28p-10f
 #define HGDO_COS_C3_F 0x1.99e80cp-16f
 
-/* Step 3 on r = rh + rl: sin r and cos r. has_rl is a constant at each call: 0 for rl = +0
-   (k = 0), where the terms in rl are left out: fmaf(-hz, +0, +0) is +0 for the finite hz
-   there, and fmaf(-rh, +0, t) is t because t = w_err - hz_lo is never -0 (w_err is -0 only if
-   1 - w is, and 1 - w is +0 when w = 1); r3_lo S1 without the +0 addend differs at most in the
-   sign of a zero, which the sums that follow absorb (tests/c/test_fastmath.c: same bits). */
+/* Step 3 on r = rh + rl: sin r and cos r. has_rl is a constant at each call. has_rl = 1 (the
+   reduced path): r^2, r^3 and 1 - r^2/2 with their rounding errors, rl folded in to first
+   order. has_rl = 0 (k = 0, r = x exactly): plain Horner in z = r^2, the last step of each one
+   fmaf (sin: r + r^3 S, cos: 1 + z (-1/2 + z C), so 1 - r^2/2 is rounded once, with the
+   rest), no compensation: 9 fewer operations per angle, three angles per inner tick. Every
+   float32 with |x| < pi/4 within 0.642 ulp (sin) and 0.878 ulp (cos), tests/c/test_fastmath.c;
+   sin(-x) = -sin(x), cos(-x) = cos(x) exactly (each operation is odd or even in x). A cos of
+   1 - r^2/2 rounded on its own (1.24 ulp) took the ESO lockstep flight's torque past its
+   tolerance (9.1e-8 of 8e-8). */
 HGDO_INLINE void hgdo_sincos_reduced(float rh, float rl, int has_rl, float *sin_r, float *cos_r)
 {
+    if (!has_rl) {
+        const float z = rh * rh;
+        const float ps = fmaf(fmaf(fmaf(HGDO_SIN_S4_F, z, HGDO_SIN_S3_F), z, HGDO_SIN_S2_F), z,
+                              HGDO_SIN_S1_F);
+        *sin_r = fmaf(rh * z, ps, rh);
+        *cos_r = fmaf(fmaf(fmaf(fmaf(HGDO_COS_C3_F, z, HGDO_COS_C2_F), z, HGDO_COS_C1_F), z,
+                           -0.5f),
+                      z, 1.0f);
+        return;
+    }
     /* r^2 and r^3 as exact pairs (z + z_lo, r3 + r3_lo), r^2/2 = hz + hz_lo */
     float z = rh * rh;
     float z_lo = fmaf(rh, rh, -z);
@@ -72,13 +89,12 @@ HGDO_INLINE void hgdo_sincos_reduced(float rh, float rl, int has_rl, float *sin_
     float r3_lo = fmaf(rh, z_lo, fmaf(rh, z, -r3));
     float ps = fmaf(fmaf(fmaf(HGDO_SIN_S4_F, z, HGDO_SIN_S3_F), z, HGDO_SIN_S2_F), z,
                     HGDO_SIN_S1_F);
-    float sin_tail = has_rl ? fmaf(r3_lo, HGDO_SIN_S1_F, fmaf(-hz, rl, rl))
-                            : r3_lo * HGDO_SIN_S1_F;
+    float sin_tail = fmaf(r3_lo, HGDO_SIN_S1_F, fmaf(-hz, rl, rl));
     *sin_r = rh + fmaf(r3, ps, sin_tail);
     float pc = fmaf(fmaf(HGDO_COS_C3_F, z, HGDO_COS_C2_F), z, HGDO_COS_C1_F);
     float w = 1.0f - hz;
     float w_err = (1.0f - w) - hz;          /* Fast2Sum: 1 - hz = w + w_err exactly */
-    float cos_tail = has_rl ? fmaf(-rh, rl, w_err - hz_lo) : w_err - hz_lo;
+    float cos_tail = fmaf(-rh, rl, w_err - hz_lo);
     *cos_r = w + fmaf(z * z, pc, cos_tail);
 }
 
@@ -114,8 +130,9 @@ HGDO_INLINE void hgdo_sincosf_in_domain(float x, float *sin_out, float *cos_out)
     if (hgdo_float_bits(shifted) == hgdo_float_bits(HGDO_ROUND_SHIFT_F)) {
         /* k = 0 (|x| below about pi/4: every attitude angle in normal flight). Steps 2 and 4
            give exactly rh = x, rl = +0 and no swap or flip there (r1 = -0 P1 + x = x,
-           rh = x - (+0) = x, rl = -0 P3 + ((x - x) - 0) = +0), so this is the general path's
-           result bit for bit (tests/c/test_fastmath.c compares the two on every such x). */
+           rh = x - (+0) = x, rl = -0 P3 + ((x - x) - 0) = +0); the polynomials without
+           compensation are at most one float32 step from the general path's result
+           (tests/c/test_fastmath.c compares the two on every such x). */
         hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
         return;
     }

@@ -29,7 +29,8 @@
    smallest fraction of correctly rounded results over |x| >= pi/4, where the reduction is
    active (below pi/4 almost every float is tiny and trivially correct). Both are the measured
    figures of this exhaustive sweep, rounded up: the sweep is deterministic. */
-#define STATED_MAX_ULP 0.64
+#define STATED_MAX_ULP_SIN 0.65
+#define STATED_MAX_ULP_COS 0.88
 #define STATED_MIN_CORRECT_REDUCED 0.986
 
 typedef struct {
@@ -175,7 +176,7 @@ static void merge(err_stats_t *into, const err_stats_t *from)
     into->count_reduced += from->count_reduced;
 }
 
-static void report(const char *name, const err_stats_t *st)
+static void report(const char *name, const err_stats_t *st, double stated_max_ulp)
 {
     printf("%s: %llu arguments, max error %.4f ulp at x = %.9g (0x%08x); correctly rounded "
            "%.6f overall, %.6f of %llu with |x| >= pi/4\n",
@@ -183,7 +184,7 @@ static void report(const char *name, const err_stats_t *st)
            (unsigned)hgdo_float_bits(st->max_at), (double)st->correct / (double)st->count,
            (double)st->correct_reduced / (double)st->count_reduced,
            (unsigned long long)st->count_reduced);
-    CHECK(st->max_ulp <= STATED_MAX_ULP);
+    CHECK(st->max_ulp <= stated_max_ulp);
     CHECK((double)st->correct_reduced >= STATED_MIN_CORRECT_REDUCED * (double)st->count_reduced);
 }
 
@@ -211,8 +212,8 @@ static void exhaustive_sweep_of_the_domain(void)
     printf("sweep with %s\n", use_fma_instruction() ? "AVX2 + FMA" : "the plain build");
     /* every float32 with |x| <= 128, each sign: bits 0 .. bits(128) */
     CHECK(sin_all.count == 2ull * ((uint64_t)sweep_last_bits - sweep_first_bits + 1u));
-    report("sin", &sin_all);
-    report("cos", &cos_all);
+    report("sin", &sin_all, STATED_MAX_ULP_SIN);
+    report("cos", &cos_all, STATED_MAX_ULP_COS);
 }
 
 static void outside_the_domain_is_nan(void)
@@ -299,14 +300,22 @@ static void fma_instruction_and_libm_agree(void)
 #endif
 }
 
-/* Identity checks over [first, last] of the non-negative float32 patterns, both signs: the
-   k = 0 fast path of hgdo_sincosf_in_domain (hgdo_sincos_reduced(x, +0, 0)) against the
-   general path (hgdo_sincosf_reduce) wherever the fast path is taken, and hgdo_wrap_pi's early
-   return against its general formula. Vectorized with the FMA instruction where the sweep is
+/* Checks over [first, last] of the non-negative float32 patterns, both signs: the k = 0 fast
+   path of hgdo_sincosf_in_domain (hgdo_sincos_reduced(x, +0, 0), uncompensated) against the
+   general path (hgdo_sincosf_reduce, compensated) wherever the fast path is taken, their
+   distance in ulp; and hgdo_wrap_pi's early return against its general formula, bit for bit. Vectorized with the FMA instruction where the sweep is
    (same bits as libm's fmaf: fma_instruction_and_libm_agree). */
 typedef struct {
     uint64_t taken, differ;
+    uint32_t max_apart; /* the largest distance in ulp seen (fast path vs general path) */
 } identity_count_t;
+
+/* How many float32 steps lie between a and b (same sign: both approximate one value). */
+static uint32_t ulps_apart(float a, float b)
+{
+    uint32_t ua = hgdo_float_bits(a), ub = hgdo_float_bits(b);
+    return (ua > ub) ? ua - ub : ub - ua;
+}
 
 #define IDENTITY_KERNELS(suffix, attrs)                                                        \
     attrs static void fast_path_block_##suffix(uint32_t first, identity_count_t *n)            \
@@ -319,9 +328,11 @@ typedef struct {
             hgdo_sincos_reduced(x, 0.0f, 0, &s1, &c1);                                         \
             hgdo_sincosf_reduce(x, shifted, &s2, &c2);                                         \
             uint32_t taken = hgdo_float_bits(shifted) == shift_bits;                           \
+            uint32_t ds = ulps_apart(s1, s2), dc = ulps_apart(c1, c2);                         \
             n->taken += taken;                                                                 \
-            n->differ += taken & ((hgdo_float_bits(s1) != hgdo_float_bits(s2)) |               \
-                                  (hgdo_float_bits(c1) != hgdo_float_bits(c2)));               \
+            n->differ += taken & ((ds | dc) != 0u);                                            \
+            n->max_apart = (taken && ds > n->max_apart) ? ds : n->max_apart;                   \
+            n->max_apart = (taken && dc > n->max_apart) ? dc : n->max_apart;                   \
         }                                                                                      \
     }                                                                                          \
     attrs static void wrap_block_##suffix(uint32_t first, identity_count_t *n)                 \
@@ -385,31 +396,37 @@ static identity_count_t identity_sweep(identity_block_fn plain, identity_block_f
 #endif
     identity_job_t jobs[N_THREADS];
     pthread_t threads[N_THREADS];
-    identity_count_t n = {0, 0};
+    identity_count_t n = {0, 0, 0u};
     for (uint32_t t = 0; t < N_THREADS; t++) {
-        jobs[t] = (identity_job_t){kernel, sweep_first_bits, last_bits, t, N_THREADS, {0, 0}};
+        jobs[t] = (identity_job_t){kernel, sweep_first_bits, last_bits, t, N_THREADS, {0, 0, 0u}};
         CHECK(pthread_create(&threads[t], NULL, identity_thread, &jobs[t]) == 0);
     }
     for (uint32_t t = 0; t < N_THREADS; t++) {
         CHECK(pthread_join(threads[t], NULL) == 0);
         n.taken += jobs[t].n.taken;
         n.differ += jobs[t].n.differ;
+        n.max_apart = (jobs[t].n.max_apart > n.max_apart) ? jobs[t].n.max_apart : n.max_apart;
     }
     return n;
 }
 
-static void fast_path_equals_the_general_path(void)
+/* The k = 0 path is the general path's polynomials without their compensation: taken for
+   every |x| below pi/4, never more than one float32 step from the general path's result
+   (each is within its stated bound of the exact value; one step apart is all the cheaper
+   evaluation may cost). */
+static void fast_path_within_one_step_of_the_general_path(void)
 {
     /* k = 0 needs |x| < pi/4: every pattern up to 1.0 covers it */
     identity_count_t n = identity_sweep(fast_path_block_plain,
                                         FMA_KERNEL_OR_NONE(fast_path_block),
                                         hgdo_float_bits(1.0f));
-    printf("k = 0 fast path: %llu arguments, %llu differ from the general path\n",
-           (unsigned long long)n.taken, (unsigned long long)n.differ);
+    printf("k = 0 fast path: %llu arguments, %llu differ from the general path, at most %u "
+           "float32 steps apart\n",
+           (unsigned long long)n.taken, (unsigned long long)n.differ, (unsigned)n.max_apart);
     if (sweep_first_bits == 0u && sweep_last_bits >= hgdo_float_bits(1.0f)) {
         CHECK(n.taken > 2000000000ull); /* every float below pi/4 in magnitude, both signs */
     }
-    CHECK(n.differ == 0u);
+    CHECK(n.max_apart <= 1u);
 }
 
 /* The inner tick's entry (hgdo_sincosf_k0_first_within, as hgdo_trig_of_within calls it):
@@ -761,7 +778,7 @@ int main(int argc, char **argv)
     RUN_TEST(outside_the_domain_is_nan);
     RUN_TEST(public_entry_points_enforce_the_domain);
     RUN_TEST(fma_instruction_and_libm_agree);
-    RUN_TEST(fast_path_equals_the_general_path);
+    RUN_TEST(fast_path_within_one_step_of_the_general_path);
     RUN_TEST(k0_entry_equals_hgdo_sincosf_in_domain);
     RUN_TEST(wrap_fast_path_equals_the_formula);
     RUN_TEST(exhaustive_sweep_of_the_domain);

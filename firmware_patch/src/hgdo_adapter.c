@@ -1106,7 +1106,7 @@ static inline __attribute__((always_inline)) void finish_output(hgdo_adapter_t *
    the core's fault path. */
 static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *self,
                                                     const sensorData_t *sensors,
-                                                    const state_t *state, uint32_t tick)
+                                                    const state_t *state)
 {
     adapter_t *st = &self->stab;
     /* The core reads eta_rad and gyro_radps only on this tick (hgdo_step_reads: a steady
@@ -1116,7 +1116,9 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
     if (!attitude_from_firmware(state, sensors, meas)) {
         return false;
     }
-    hgdo_step(&st->ctrl, meas, &st->sp, tick, &st->out);
+    /* a steady inner-only tick (the caller's hgdo_reads_of_steady): hgdo_step's path for it,
+       without the schedule worked out again */
+    hgdo_step_steady_inner(&st->ctrl, meas, &st->out);
     int32_t status = st->out.status;
     /* accepted, in force mode (HGDO_OK and HGDO_OUT_FORCE are 0): one test for both */
     if (__builtin_expect(((uint32_t)status | st->out_mode) == 0u, 1)) {
@@ -1161,7 +1163,7 @@ static __attribute__((noinline)) void finish_step(hgdo_adapter_t *self)
 static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
 {
     const adapter_step_scratch_t *k = &self->step;
-    if (!step_attitude(self, k->sensors, k->state, k->tick)) {
+    if (!step_attitude(self, k->sensors, k->state)) {
         step_converted(self, k->setpoint, k->sensors, k->state, k->tick, false);
         finish_step(self);
     }

@@ -259,12 +259,15 @@ static bool commander_modes(const setpoint_mode_t *md)
    or store from its address (VLDR/VSTR and the compiler's float moves encode no more). */
 typedef struct {
     hgdo_measurement_t meas;        /* last accepted input (bad ticks never land here) */
-    hgdo_setpoint_t sp;
+    hgdo_setpoint_t sp_buf[2];      /* *sp and *position_in, by turns (step_outer) */
     hgdo_measurement_t attitude_in; /* a steady inner-only tick's input: scratch (step_attitude);
                                        its position and velocity are never written */
-    hgdo_setpoint_t position_in;    /* a steady outer tick's setpoint: scratch (step_outer); its
-                                       mode, eta_rad and thrust_n hold HGDO_MODE_POSITION, 0, 0
-                                       (init), as position_setpoint writes them */
+    hgdo_setpoint_t *sp;            /* the last accepted setpoint (one of sp_buf) */
+    hgdo_setpoint_t *position_in;   /* the other: a steady outer tick's setpoint, scratch
+                                       (step_outer); while steady its fields other than the
+                                       targets and yaw are *sp's (step_converted), so an
+                                       accepted steady outer tick swaps the two pointers in
+                                       place of copying the targets */
     hgdo_output_t out;
     uint8_t out_mode;               /* applied */
     bool params_loaded;
@@ -986,6 +989,15 @@ static void load_initial_params(hgdo_adapter_t *self)
     self->events.seen = EVENTS(self);
 }
 
+/* Both setpoint buffers cleared, *sp the first, the scratch a position setpoint's. */
+static void reset_setpoints(adapter_t *st)
+{
+    memset(st->sp_buf, 0, sizeof st->sp_buf);
+    st->sp = &st->sp_buf[0];
+    st->position_in = &st->sp_buf[1];
+    st->position_in->mode = HGDO_MODE_POSITION;
+}
+
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
 
 void hgdo_adapter_init(hgdo_adapter_t *self)
@@ -1002,10 +1014,8 @@ void hgdo_adapter_init(hgdo_adapter_t *self)
     hgdo_init(&self->stab.ctrl, &self->stab.params);
     memset(&self->stab.out, 0, sizeof self->stab.out);
     memset(&self->stab.meas, 0, sizeof self->stab.meas);
-    memset(&self->stab.sp, 0, sizeof self->stab.sp);
+    reset_setpoints(&self->stab);
     memset(&self->stab.attitude_in, 0, sizeof self->stab.attitude_in);
-    memset(&self->stab.position_in, 0, sizeof self->stab.position_in);
-    self->stab.position_in.mode = HGDO_MODE_POSITION;
     self->stab.yaw_target_valid = false;
     self->stab.yaw_target_rad = 0.0f;
     self->stab.yaw_target_tick = 0u;
@@ -1069,7 +1079,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
         return;
     }
     st->meas = meas;
-    st->sp = sp;
+    *st->sp = sp;
     if (kind == HGDO_SP_OFF) {
         st->yaw_target_valid = false;
     } else {
@@ -1078,6 +1088,7 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
         st->yaw_target_valid = true;
     }
     if (kind == HGDO_SP_POSITION) {
+        *st->position_in = sp; /* steady: the scratch's other fields are *sp's */
         set_steady(&st->steady, &setpoint->mode);
         st->steady_commander = commander_modes(&setpoint->mode);
     }
@@ -1172,17 +1183,7 @@ static __attribute__((noinline)) void step_inner(hgdo_adapter_t *self)
 _Static_assert(offsetof(acc_t, z) == offsetof(acc_t, x) + 2u * sizeof(float),
                "acc_t: x, y, z in a row");
 
-/* position_m, velocity_mps, acceleration_mps2 and yaw_rad: one block of floats */
-#define POSITION_TARGET_FLOATS 10u
-_Static_assert(offsetof(hgdo_setpoint_t, yaw_rad) ==
-                   offsetof(hgdo_setpoint_t, position_m) + 9u * sizeof(float) &&
-               offsetof(hgdo_setpoint_t, velocity_mps) ==
-                   offsetof(hgdo_setpoint_t, position_m) + 3u * sizeof(float) &&
-               offsetof(hgdo_setpoint_t, acceleration_mps2) ==
-                   offsetof(hgdo_setpoint_t, position_m) + 6u * sizeof(float),
-               "hgdo_setpoint_t: position, velocity, acceleration, yaw in one block");
-
-/* A steady outer tick's targets and yaw (into stab.position_in) for any modes but the
+/* A steady outer tick's targets and yaw (into *stab.position_in) for any modes but the
    commander's; false, with nothing written, if the setpoint is bad (step_outer). Out of line
    and cold, so that the commander's path is step_outer's fall-through. */
 static __attribute__((noinline, cold)) bool outer_targets(hgdo_adapter_t *self,
@@ -1195,8 +1196,8 @@ static __attribute__((noinline, cold)) bool outer_targets(hgdo_adapter_t *self,
         !yaw_target_from(self, s, meas, tick, true, &yaw)) {
         return false;
     }
-    position_targets(s, meas, &self->stab.position_in);
-    self->stab.position_in.yaw_rad = yaw;
+    position_targets(s, meas, self->stab.position_in);
+    self->stab.position_in->yaw_rad = yaw;
     return true;
 }
 
@@ -1213,7 +1214,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     const setpoint_t *s = k->setpoint;
     uint32_t tick = k->tick;
     hgdo_measurement_t meas;
-    hgdo_setpoint_t *sp = &st->position_in; /* its other fields: those of a position setpoint */
+    hgdo_setpoint_t *sp = st->position_in; /* its other fields: *st->sp's */
     bool ok = measurement_from_firmware(k->state, k->sensors, &meas);
     if (__builtin_expect(ok && st->steady_commander && !s->velocity_body, 1)) {
         /* position_targets and yaw_target_from for the commander's modes (commander_modes) */
@@ -1236,9 +1237,10 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
         return;
     }
     st->meas = meas;
-    /* st->sp holds the last accepted position setpoint (steady): its mode, eta_rad and
-       thrust_n are already these, so the targets and the yaw are copied, not all */
-    memcpy(st->sp.position_m, sp->position_m, POSITION_TARGET_FLOATS * sizeof(float));
+    /* *sp is now the last accepted setpoint: its other fields are those of the one before
+       (steady), so the pointers swap (no copy) */
+    st->position_in = st->sp;
+    st->sp = sp;
     st->yaw_target_rad = sp->yaw_rad;
     st->yaw_target_tick = tick;
     if (__builtin_expect(st->out_mode == HGDO_OUT_FORCE, 1)) {
@@ -1395,7 +1397,7 @@ const hgdo_measurement_t *hgdo_adapter_measurement_of(const hgdo_adapter_t *self
 
 const hgdo_setpoint_t *hgdo_adapter_setpoint_of(const hgdo_adapter_t *self)
 {
-    return &self->stab.sp;
+    return self->stab.sp;
 }
 
 const hgdo_output_t *hgdo_adapter_output_of(const hgdo_adapter_t *self)
@@ -1440,7 +1442,7 @@ uint32_t hgdo_adapter_nonfinite_count_of(const hgdo_adapter_t *self)
                    nonfinite_params(&self->published.params) +
                    nonfinite_params(&self->param_side.params);
     bad += hgdo_state_finite(c) ? 0u : 1u; /* the core's own audit of its state */
-    const hgdo_setpoint_t *sp = &self->stab.sp;
+    const hgdo_setpoint_t *sp = self->stab.sp;
     bad += NONFINITE_FIELD(self->stab.meas) + NONFINITE_FIELD(sp->position_m) +
            NONFINITE_FIELD(sp->velocity_mps) + NONFINITE_FIELD(sp->acceleration_mps2) +
            NONFINITE_FIELD(sp->yaw_rad) + NONFINITE_FIELD(sp->eta_rad) +
@@ -1466,6 +1468,7 @@ void hgdo_adapter_defaults(hgdo_adapter_t *self)
 {
     memset(self, 0, sizeof *self);
     clear_steady(&self->stab.steady);
+    reset_setpoints(&self->stab);
     self->tunables = tunable_defaults;
     self->airframe = airframe_defaults;
 }
@@ -1506,7 +1509,9 @@ void hgdo_adapter_param_written(hgdo_adapter_t *self, bool preset_written)
 
 /* ---- the firmware's view: one static instance ---------------------------------------------- */
 /* Initialised in .data: the firmware reports a parameter's default from the .data image. */
-static hgdo_adapter_t firmware_adapter = {.stab = {.steady = STEADY_NONE},
+static hgdo_adapter_t firmware_adapter = {.stab = {.steady = STEADY_NONE,
+                                                   .sp = &firmware_adapter.stab.sp_buf[0],
+                                                   .position_in = &firmware_adapter.stab.sp_buf[1]},
                                           .tunables = ADAPTER_TUNABLE_DEFAULTS,
                                           .airframe = ADAPTER_AIRFRAME_DEFAULTS};
 

@@ -301,8 +301,16 @@ HGDO_INLINE uint32_t hgdo_mix_x_inline(const hgdo_controller_t *c, float thrust_
             float f = collective + mix[i];
             force[i] = (f < fmin) ? 0.0f : f;
         }
+    } else if (force_lo >= fmin) {
+        /* some motor above fmax (by rounding, after a collective clamped high), none below
+           fmin: every f >= force_lo >= fmin, so the dead zone's test is false for each */
+        HGDO_UNROLL
+        for (int i = 0; i < 4; i++) {
+            float f = collective + mix[i];
+            force[i] = (f > fmax) ? fmax : f;
+        }
     } else {
-        if (force_lo < fmin && fmin > 0.0f) {
+        if (force_lo < fmin && fmin > 0.0f) { /* not for a NaN force_lo */
             flags |= HGDO_FLAG_DEAD_ZONE;
         }
         HGDO_UNROLL

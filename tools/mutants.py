@@ -199,6 +199,10 @@ MUTANTS: List[Mutant] = [
       INTERNAL, "#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb4p+1f",
       "#define HGDO_WRAP_FAST_MAX_RAD_F 0x1.921fb6p+1f",
       "wrap_fast_path_equals_the_formula"),
+    m("mixer_top_clip_skips_dead_zone", "a mix above fmax clips the top alone even with a "
+      "motor below fmin (the dead zone's test left out)",
+      MODULES, "    } else if (force_lo >= fmin) {", "    } else if (1) {",
+      "saturated_mixes_keep_the_dead_zone"),
     m("sincos_fast_path_drops_a_term", "the k = 0 path of hgdo_sincosf leaves out the z^4 "
       "term of cos (C3)",
       "csrc/hgdo_fastmath.h", "*cos_r = fmaf(fmaf(fmaf(fmaf(HGDO_COS_C3_F, z,",

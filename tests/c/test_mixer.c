@@ -2,6 +2,7 @@
    corrected "+" paper mixer. */
 #include <math.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "check.h"
@@ -192,6 +193,39 @@ static void dead_zone_motor_produces_nothing(void)
     CHECK_NEAR(thrust, 4.0f * 0.0128f, 1e-7f);
 }
 
+/* Saturated at both ends (thrust far above what fits, roll/pitch/yaw beyond the spread): after
+   the collective is clamped high a motor can round above fmax while another sits below fmin.
+   Over random such requests: every motor in [0, 1], none running below the minimum (0 or at
+   least fmin, up to the float32 rounding of force / fmax), and a motor at 0 always flagged. */
+static void saturated_mixes_keep_the_dead_zone(void)
+{
+    hgdo_controller_t c = make_controller();
+    const float fmax = c.params.motor_thrust_max_n, fmin = c.params.motor_thrust_min_n;
+    CHECK(fmin > 0.0f);
+    uint32_t state = 0x2545f491u, both_ends = 0u;
+    for (int n = 0; n < 200000; n++) {
+        float u[4];
+        for (int k = 0; k < 4; k++) {
+            state = state * 1664525u + 1013904223u; /* LCG: the same draws everywhere */
+            u[k] = (float)(state >> 8) * 0x1p-24f * 2.0f - 1.0f;
+        }
+        const float thrust = 4.0f * fmax * (1.5f + u[0]);
+        const float torque[3] = {0.02f * u[1], 0.02f * u[2], 0.002f * u[3]};
+        float motor[4], thrust_applied, torque_applied[3];
+        uint32_t flags = hgdo_mix_x(&c, thrust, torque, motor, &thrust_applied, torque_applied);
+        for (int i = 0; i < 4; i++) {
+            CHECK(motor[i] >= 0.0f && motor[i] <= 1.0f);
+            /* 1e-6 relative: force * (1/fmax) rounds twice */
+            CHECK(motor[i] == 0.0f || motor[i] * fmax >= fmin * (1.0f - 1e-6f));
+            CHECK(motor[i] != 0.0f || (flags & HGDO_FLAG_DEAD_ZONE));
+        }
+        both_ends += (flags & HGDO_FLAG_THRUST_DESAT) && (flags & HGDO_FLAG_DEAD_ZONE);
+    }
+    printf("saturated mixes: %u of 200000 clamped high with a motor in the dead zone\n",
+           (unsigned)both_ends);
+    CHECK(both_ends > 1000u); /* the draws reach the case */
+}
+
 static void plus_mixer_dead_zone(void)
 {
     hgdo_params_t p;
@@ -237,6 +271,7 @@ int main(void)
     RUN_TEST(collective_gives_way_before_torque);
     RUN_TEST(plus_mixer_round_trips);
     RUN_TEST(dead_zone_motor_produces_nothing);
+    RUN_TEST(saturated_mixes_keep_the_dead_zone);
     RUN_TEST(plus_mixer_dead_zone);
     RUN_TEST(dead_zone_param_is_validated);
     return check_summary();

@@ -31,11 +31,11 @@ BUDGET = json.loads((ROOT / "bench" / "budget.json").read_text())
 MISSING = bench._m4_missing()
 pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".join(MISSING))
 
-# The issue-12 targets (as flown), printed with the distance to go; the budget gates what is
-# reached, and a target joins the gate once met (REACHED_TARGETS: the skipped tick, 52 since
-# the third round; the mean, 520, and the full tick, 1520, are not reached).
+# The issue-12 targets (as flown), printed with the distance to go; a target joins the gate
+# once met (REACHED_TARGETS): the skipped tick since the third round (52), the mean and the
+# full tick since the fifth (387 and 1191 on this stream).
 TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
-REACHED_TARGETS = ("skipped_tick_insns",)
+REACHED_TARGETS = ("mean_insns_per_tick", "full_tick_insns", "skipped_tick_insns")
 
 
 @pytest.fixture(scope="module")

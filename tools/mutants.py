@@ -108,7 +108,7 @@ MUTANTS: List[Mutant] = [
            "1/fmax and 1/J replaced by divisions (same results to rounding, more cycles)",
            [(MODULES, "hgdo_satf(s * d->inv_mu1[i])", "hgdo_satf(s / p->mu1[i])"),
             (MODULES, "hgdo_satf_branch(s * d->inv_mu2[i])",
-             "hgdo_satf_branch(s / p->mu2[i])"),
+             "hgdo_satf_branch(((void)d, s / p->mu2[i]))"),  # d is then otherwise unused
             (MODULES, "float roll_part = torque_nm[0] * c->derived.inv_4arm;",
              "float roll_part = torque_nm[0] / (4.0f * c->derived.mix_arm);"),
             (MODULES, "float pitch_part = torque_nm[1] * c->derived.inv_4arm;",

@@ -1248,6 +1248,19 @@ HGDO_INLINE int32_t hgdo_step_inner_part(hgdo_controller_t *c, const hgdo_measur
     return HGDO_OK;
 }
 
+/* The steady inner-only tick (hgdo_reads_of: position mode, no fault pending, an attitude
+   command held, the inner loop due and the outer not): straight to the inner loop, which is
+   what hgdo_step's general path does on such a tick. hgdo_step comes here for it, and so does
+   the adapter, which has worked out the schedule itself. */
+int32_t hgdo_step_steady_inner(hgdo_controller_t *c, const hgdo_measurement_t *m,
+                               hgdo_output_t *out)
+{
+    if (!hgdo_gyro_valid(m)) { /* eta: in the inner tick, before it writes anything */
+        return hgdo_fault(c, out, HGDO_ERR_INPUT);
+    }
+    return hgdo_step_inner_part(c, m, out, 0u);
+}
+
 int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_setpoint_t *sp,
                   uint32_t tick, hgdo_output_t *out)
 {
@@ -1265,33 +1278,17 @@ int32_t hgdo_step(hgdo_controller_t *c, const hgdo_measurement_t *m, const hgdo_
     if (reads == HGDO_READS_MODE) {
         return hgdo_hold_unread_tick(c, out); /* neither loop due, nothing to resync */
     }
-    uint32_t flags = 0u;
     if (reads == HGDO_READS_ATTITUDE) {
-        /* the steady inner-only tick: position mode, no fault pending, an attitude command
-           held, the inner loop due and the outer not (hgdo_reads_of); straight to the inner
-           loop, which is what the general path below does on such a tick */
-        if (!hgdo_gyro_valid(m)) { /* eta: in the inner tick, before it writes anything */
-            return hgdo_fault(c, out, HGDO_ERR_INPUT);
-        }
-    } else {
-        if (!hgdo_inputs_valid(m, sp)) {
-            return hgdo_fault(c, out, HGDO_ERR_INPUT);
-        }
-        if (!hgdo_general_tick(c, m, sp, tick, out, &flags)) {
-            return HGDO_OK; /* mode OFF, or no inner loop due: out is complete */
-        }
+        return hgdo_step_steady_inner(c, m, out);
     }
-    return hgdo_step_inner_part(c, m, out, flags);
-}
-
-int32_t hgdo_step_steady_inner(hgdo_controller_t *c, const hgdo_measurement_t *m,
-                               hgdo_output_t *out)
-{
-    /* hgdo_step's steady inner-only path; the caller found the tick to be one */
-    if (!hgdo_gyro_valid(m)) { /* eta: in the inner tick, before it writes anything */
+    if (!hgdo_inputs_valid(m, sp)) {
         return hgdo_fault(c, out, HGDO_ERR_INPUT);
     }
-    return hgdo_step_inner_part(c, m, out, 0u);
+    uint32_t flags = 0u;
+    if (!hgdo_general_tick(c, m, sp, tick, out, &flags)) {
+        return HGDO_OK; /* mode OFF, or no inner loop due: out is complete */
+    }
+    return hgdo_step_inner_part(c, m, out, flags);
 }
 
 int32_t hgdo_run_batch(hgdo_controller_t *c, const hgdo_measurement_t *m,

@@ -59,27 +59,28 @@
 #define HGDO_COS_C2_F -0x1.6c0c28p-10f
 #define HGDO_COS_C3_F 0x1.99e80cp-16f
 
-/* Step 3 on r = rh + rl: sin r and cos r. has_rl is a constant at each call. has_rl = 1 (the
-   reduced path): r^2, r^3 and 1 - r^2/2 with their rounding errors, rl folded in to first
-   order. has_rl = 0 (k = 0, r = x exactly): plain Horner in z = r^2, the last step of each one
-   fmaf (sin: r + r^3 S, cos: 1 + z (-1/2 + z C), so 1 - r^2/2 is rounded once, with the
-   rest), no compensation: 9 fewer operations per angle, three angles per inner tick. Every
-   float32 with |x| < pi/4 within 0.642 ulp (sin) and 0.878 ulp (cos), tests/c/test_fastmath.c;
-   sin(-x) = -sin(x), cos(-x) = cos(x) exactly (each operation is odd or even in x). A cos of
-   1 - r^2/2 rounded on its own (1.24 ulp) took the ESO lockstep flight's torque past its
-   tolerance (9.1e-8 of 8e-8). */
-HGDO_INLINE void hgdo_sincos_reduced(float rh, float rl, int has_rl, float *sin_r, float *cos_r)
+/* Step 3 for k = 0 (r = x exactly, |x| < pi/4): sin x and cos x by plain Horner in z = x^2,
+   the last step of each one fmaf (sin: x + x^3 S, cos: 1 + z (-1/2 + z C), so 1 - x^2/2 is
+   rounded once, with the rest), no compensation: 9 fewer operations per angle than
+   hgdo_sincos_reduced, three angles per inner tick. Every float32 with |x| < pi/4 within
+   0.642 ulp (sin) and 0.878 ulp (cos), tests/c/test_fastmath.c; sin(-x) = -sin(x),
+   cos(-x) = cos(x) exactly (each operation is odd or even in x). A cos of 1 - x^2/2 rounded
+   on its own (1.24 ulp) took the ESO lockstep flight's torque past its tolerance (9.1e-8 of
+   8e-8). */
+HGDO_INLINE void hgdo_sincos_k0(float x, float *sin_x, float *cos_x)
 {
-    if (!has_rl) {
-        const float z = rh * rh;
-        const float ps = fmaf(fmaf(fmaf(HGDO_SIN_S4_F, z, HGDO_SIN_S3_F), z, HGDO_SIN_S2_F), z,
-                              HGDO_SIN_S1_F);
-        *sin_r = fmaf(rh * z, ps, rh);
-        *cos_r = fmaf(fmaf(fmaf(fmaf(HGDO_COS_C3_F, z, HGDO_COS_C2_F), z, HGDO_COS_C1_F), z,
-                           -0.5f),
-                      z, 1.0f);
-        return;
-    }
+    const float z = x * x;
+    const float ps = fmaf(fmaf(fmaf(HGDO_SIN_S4_F, z, HGDO_SIN_S3_F), z, HGDO_SIN_S2_F), z,
+                          HGDO_SIN_S1_F);
+    *sin_x = fmaf(x * z, ps, x);
+    *cos_x = fmaf(fmaf(fmaf(fmaf(HGDO_COS_C3_F, z, HGDO_COS_C2_F), z, HGDO_COS_C1_F), z, -0.5f),
+                  z, 1.0f);
+}
+
+/* Step 3 on the reduced r = rh + rl: sin r and cos r, with r^2, r^3 and 1 - r^2/2 carried
+   with their rounding errors and rl folded in to first order. */
+HGDO_INLINE void hgdo_sincos_reduced(float rh, float rl, float *sin_r, float *cos_r)
+{
     /* r^2 and r^3 as exact pairs (z + z_lo, r3 + r3_lo), r^2/2 = hz + hz_lo */
     float z = rh * rh;
     float z_lo = fmaf(rh, rh, -z);
@@ -110,7 +111,7 @@ HGDO_INLINE void hgdo_sincosf_reduce(float x, float shifted, float *sin_out, flo
     float rl = fmaf(-k, HGDO_PIO2_P3_F, (r1 - rh) - kp2);
     /* 3. polynomials */
     float sin_r, cos_r;
-    hgdo_sincos_reduced(rh, rl, 1, &sin_r, &cos_r);
+    hgdo_sincos_reduced(rh, rl, &sin_r, &cos_r);
     /* 4. quadrant: odd swaps sin and cos; sin flips sign in quadrants 2, 3, cos in 1, 2 */
     float s = (quadrant & 1u) ? cos_r : sin_r;
     float c = (quadrant & 1u) ? sin_r : cos_r;
@@ -133,7 +134,7 @@ HGDO_INLINE void hgdo_sincosf_in_domain(float x, float *sin_out, float *cos_out)
            rh = x - (+0) = x, rl = -0 P3 + ((x - x) - 0) = +0); the polynomials without
            compensation are at most one float32 step from the general path's result
            (tests/c/test_fastmath.c compares the two on every such x). */
-        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
+        hgdo_sincos_k0(x, sin_out, cos_out);
         return;
     }
     hgdo_sincosf_reduce(x, shifted, sin_out, cos_out);

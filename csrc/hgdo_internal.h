@@ -51,6 +51,13 @@ HGDO_INLINE float hgdo_clampf(float x, float lo, float hi)
     return (x < lo) ? lo : ((x > hi) ? hi : x);
 }
 
+/* The saturation's test on z's doubled bit pattern (z's bits << 1): |z| > 1, Inf included,
+   NaN not (1.0f and Inf, doubled, are 0x7f000000 and 0xff000000). */
+HGDO_INLINE int hgdo_beyond_unit_layer(uint32_t magnitude)
+{
+    return magnitude > 0x7f000000u && magnitude <= 0xff000000u;
+}
+
 /* sat(z) of the paper's boundary-layer SMC: min(max(z, -1), 1), on the bit patterns (no FPU
    compare; twice the pattern drops the sign, see hgdo_magnitude_bits): z itself inside the
    boundary layer (|z| <= 1) and for NaN (as the clamp leaves it), else +-1 with the sign of z
@@ -63,8 +70,8 @@ HGDO_INLINE float hgdo_satf(float z)
     } v;
     v.f = z;
     const uint32_t magnitude = v.u << 1;
-    if (magnitude > 0x7f000000u && magnitude <= 0xff000000u) { /* 1.0f and Inf, doubled */
-        v.u = (v.u & 0x80000000u) | 0x3f800000u;                  /* +-1.0f */
+    if (hgdo_beyond_unit_layer(magnitude)) {
+        v.u = (v.u & 0x80000000u) | 0x3f800000u; /* +-1.0f */
     }
     return v.f;
 }
@@ -131,10 +138,9 @@ HGDO_INLINE float hgdo_float_of_bits(uint32_t u)
 HGDO_INLINE float hgdo_satf_branch(float z)
 {
     const uint32_t bits = hgdo_float_bits(z);
-    const uint32_t magnitude = bits << 1;
     float sat = z;
-    if (__builtin_expect(magnitude > 0x7f000000u && magnitude <= 0xff000000u, 0)) {
-        sat = 1.0f; /* 1.0f and Inf doubled above */
+    if (__builtin_expect(hgdo_beyond_unit_layer(bits << 1), 0)) {
+        sat = 1.0f;
         if ((int32_t)bits < 0) {
             sat = -sat;
         }
@@ -185,7 +191,7 @@ HGDO_INLINE void hgdo_sincosf_k0_first_within(float x, uint32_t limit_bits, uint
                                               float *sin_out, float *cos_out)
 {
     if (hgdo_magnitude_bits(x) <= hgdo_magnitude_bits(HGDO_SINCOS_K0_MAX_RAD)) {
-        hgdo_sincos_reduced(x, 0.0f, 0, sin_out, cos_out);
+        hgdo_sincos_k0(x, sin_out, cos_out);
         return;
     }
     *beyond |= hgdo_magnitude_bits(x) > limit_bits;
@@ -213,7 +219,7 @@ HGDO_INLINE int hgdo_trig_of_within(const float eta[3], uint32_t limit_bits, hgd
 /* 1 when phi^2 + theta^2 + psi^2 (rounded) <= HGDO_TRIG_K0_MAX_SQ (false for NaN, Inf): then
    hgdo_trig_k0 gives hgdo_trig_of_within's t (its k = 0 path on each angle, none beyond any
    limit >= HGDO_SINCOS_K0_MAX_RAD), and cos(theta) >= 0.71. One float compare instead of a
-   test per angle; the squares are the ones hgdo_sincos_reduced computes (z). */
+   test per angle; the squares are the ones hgdo_sincos_k0 computes (z). */
 HGDO_INLINE int hgdo_trig_all_k0(const float eta[3])
 {
     return eta[0] * eta[0] + eta[1] * eta[1] + eta[2] * eta[2] <= HGDO_TRIG_K0_MAX_SQ;
@@ -222,9 +228,9 @@ HGDO_INLINE int hgdo_trig_all_k0(const float eta[3])
 /* hgdo_trig_of_within's t where hgdo_trig_all_k0(eta) holds. */
 HGDO_INLINE void hgdo_trig_k0(const float eta[3], hgdo_trig_t *t)
 {
-    hgdo_sincos_reduced(eta[0], 0.0f, 0, &t->sphi, &t->cphi);
-    hgdo_sincos_reduced(eta[1], 0.0f, 0, &t->sth, &t->cth);
-    hgdo_sincos_reduced(eta[2], 0.0f, 0, &t->spsi, &t->cpsi);
+    hgdo_sincos_k0(eta[0], &t->sphi, &t->cphi);
+    hgdo_sincos_k0(eta[1], &t->sth, &t->cth);
+    hgdo_sincos_k0(eta[2], &t->spsi, &t->cpsi);
 }
 
 /* Third column of R = Rz(psi) Ry(theta) Rx(phi): b(eta) of eq:statespaceform (y-row fixed). */

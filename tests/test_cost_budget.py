@@ -33,7 +33,7 @@ pytestmark = pytest.mark.skipif(bool(MISSING), reason="cost gate needs " + ", ".
 
 # The issue-12 targets (as flown), printed with the distance to go; a target joins the gate
 # once met (REACHED_TARGETS): the skipped tick since the third round (52), the mean and the
-# full tick since the fifth (387 and 1191 on this stream).
+# full tick since the fifth (386 and 1186 on this stream).
 TARGETS = {"mean_insns_per_tick": 400, "full_tick_insns": 1200, "skipped_tick_insns": 60}
 REACHED_TARGETS = ("mean_insns_per_tick", "full_tick_insns", "skipped_tick_insns")
 

@@ -205,8 +205,8 @@ MUTANTS: List[Mutant] = [
       "saturated_mixes_keep_the_dead_zone"),
     m("sincos_fast_path_drops_a_term", "the k = 0 path of hgdo_sincosf leaves out the z^4 "
       "term of cos (C3)",
-      "csrc/hgdo_fastmath.h", "*cos_r = fmaf(fmaf(fmaf(fmaf(HGDO_COS_C3_F, z,",
-      "*cos_r = fmaf(fmaf(fmaf(fmaf(0.0f * HGDO_COS_C3_F, z,",
+      "csrc/hgdo_fastmath.h", "*cos_x = fmaf(fmaf(fmaf(fmaf(HGDO_COS_C3_F, z,",
+      "*cos_x = fmaf(fmaf(fmaf(fmaf(0.0f * HGDO_COS_C3_F, z,",
       "fast_path_within_one_step_of_the_general_path"),
     m("sincos_k0_entry_bound_too_high", "the inner tick's k = 0 entry on the bit pattern also "
       "taken for 0.78 < |x| <= 0.8, where hgdo_sincosf_in_domain reduces (k = 1 above pi/4)",

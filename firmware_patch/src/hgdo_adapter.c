@@ -989,13 +989,13 @@ static void load_initial_params(hgdo_adapter_t *self)
     self->events.seen = EVENTS(self);
 }
 
-/* Both setpoint buffers cleared, *sp the first, the scratch a position setpoint's. */
+/* Both setpoint buffers cleared, *sp the first. The scratch needs nothing more: no tick is
+   steady before step_converted has copied an accepted position setpoint into it. */
 static void reset_setpoints(adapter_t *st)
 {
     memset(st->sp_buf, 0, sizeof st->sp_buf);
     st->sp = &st->sp_buf[0];
     st->position_in = &st->sp_buf[1];
-    st->position_in->mode = HGDO_MODE_POSITION;
 }
 
 /* ---- the out-of-tree controller entry points ---------------------------------------------- */
@@ -1094,17 +1094,18 @@ static __attribute__((noinline)) void step_converted(hgdo_adapter_t *self,
     }
 }
 
-/* control_t on a steady tick in force mode: the motors only. controlMode is already
-   controlModeForce: a steady tick follows the accepted tick that set stab.steady, which wrote
-   control_t whole (write_control), and every steady tick since wrote it too or held it; out_mode
-   changes only in a parameter apply, which clears stab.steady; control_t persists between
-   calls (as the skipped tick's hold relies on). */
-static inline __attribute__((always_inline)) void write_control_steady_force(hgdo_adapter_t *self,
-                                                                             control_t *control)
+/* finish_output of an accepted steady tick in force mode: of control_t the motors only.
+   controlMode is already controlModeForce: a steady tick follows the accepted tick that set
+   stab.steady, which wrote control_t whole (write_control), and every steady tick since wrote
+   it too or held it; out_mode changes only in a parameter apply, which clears stab.steady;
+   control_t persists between calls (as the skipped tick's hold relies on). */
+static inline __attribute__((always_inline)) void finish_steady_force_output(hgdo_adapter_t *self)
 {
     const hgdo_output_t *o = &self->stab.out;
+    control_t *control = self->step.control;
     *(motor4_t *)(void *)control->normalizedForces = *(const motor4_t *)(const void *)o->motor;
     log_applied_wrench(&self->logs, o);
+    log_cycles(self, cycle_counter() - self->step.start);
 }
 
 _Static_assert(HGDO_OK == 0 && HGDO_OUT_FORCE == 0, "step_attitude: one test");
@@ -1134,8 +1135,7 @@ static inline __attribute__((always_inline)) bool step_attitude(hgdo_adapter_t *
     /* accepted, in force mode (HGDO_OK and HGDO_OUT_FORCE are 0): one test for both */
     if (__builtin_expect(((uint32_t)status | st->out_mode) == 0u, 1)) {
         keep_attitude(st, meas);
-        write_control_steady_force(self, self->step.control);
-        log_cycles(self, cycle_counter() - self->step.start);
+        finish_steady_force_output(self);
         return true;
     }
     if (status == HGDO_OK) {
@@ -1244,8 +1244,7 @@ static __attribute__((noinline)) void step_outer(hgdo_adapter_t *self)
     st->yaw_target_rad = sp->yaw_rad;
     st->yaw_target_tick = tick;
     if (__builtin_expect(st->out_mode == HGDO_OUT_FORCE, 1)) {
-        write_control_steady_force(self, self->step.control);
-        log_cycles(self, cycle_counter() - self->step.start);
+        finish_steady_force_output(self);
         return;
     }
     finish_output(self);

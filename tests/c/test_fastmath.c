@@ -301,10 +301,11 @@ static void fma_instruction_and_libm_agree(void)
 }
 
 /* Checks over [first, last] of the non-negative float32 patterns, both signs: the k = 0 fast
-   path of hgdo_sincosf_in_domain (hgdo_sincos_reduced(x, +0, 0), uncompensated) against the
-   general path (hgdo_sincosf_reduce, compensated) wherever the fast path is taken, their
-   distance in ulp; and hgdo_wrap_pi's early return against its general formula, bit for bit. Vectorized with the FMA instruction where the sweep is
-   (same bits as libm's fmaf: fma_instruction_and_libm_agree). */
+   path of hgdo_sincosf_in_domain (hgdo_sincos_k0, uncompensated) against the general path
+   (hgdo_sincosf_reduce, compensated) wherever the fast path is taken, their distance in ulp;
+   and hgdo_wrap_pi's early return against its general formula, bit for bit. Vectorized with
+   the FMA instruction where the sweep is (same bits as libm's fmaf:
+   fma_instruction_and_libm_agree). */
 typedef struct {
     uint64_t taken, differ;
     uint32_t max_apart; /* the largest distance in ulp seen (fast path vs general path) */
@@ -325,7 +326,7 @@ static uint32_t ulps_apart(float a, float b)
             float x = from_bits((first + (i >> 1)) | ((i & 1u) << 31));                        \
             float shifted = fmaf(x, HGDO_TWO_OVER_PI_F, HGDO_ROUND_SHIFT_F);                   \
             float s1, c1, s2, c2;                                                              \
-            hgdo_sincos_reduced(x, 0.0f, 0, &s1, &c1);                                         \
+            hgdo_sincos_k0(x, &s1, &c1);                                                       \
             hgdo_sincosf_reduce(x, shifted, &s2, &c2);                                         \
             uint32_t taken = hgdo_float_bits(shifted) == shift_bits;                           \
             uint32_t ds = ulps_apart(s1, s2), dc = ulps_apart(c1, c2);                         \
